@@ -1,0 +1,1 @@
+"""mword-console application layer: command line, trial engine, sessions, console, reports."""

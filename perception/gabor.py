@@ -1,0 +1,130 @@
+"""The oriented Gabor bank of Algorithm 2, evaluated fast.
+
+The seed filters every block with every kernel. Here the whole (downsampled) image is filtered
+once per orientation in the frequency domain: one forward DFT, then one complex product and one
+inverse DFT per orientation. Each kernel is a quadrature pair (cos and sin phase, i.e. a complex
+Gabor), so the response amplitude does not depend on where a ridge falls inside the kernel, and
+its DC is removed so flat cloth and smooth shading answer ~0. The kernel spectra are the DFTs of
+the same spatial kernels `cv2.getGaborKernel` builds, so the result equals spatial filtering
+exactly (the padding is wider than the kernel); only block borders see more context than a
+per-block filter would.
+
+Parameters are given in full-image pixels; the image is decimated by the largest whole factor
+that keeps the wavelength at or above `min_analysis_wavelength_px` (whole factors keep
+INTER_AREA on its fast path), which keeps a 720² frame well under 10 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from .errors import PerceptionError
+
+
+@dataclass(frozen=True)
+class GaborConfig:
+    """Gabor bank parameters in full-resolution pixels (OpenCV's names and meaning)."""
+
+    orientations: int = 8
+    ksize: int = 31
+    sigma: float = 4.0
+    wavelength: float = 10.0
+    gamma: float = 0.5
+    min_analysis_wavelength_px: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.orientations < 2:
+            raise PerceptionError(f"need at least 2 Gabor orientations, got {self.orientations}")
+        if self.ksize < 3:
+            raise PerceptionError(f"Gabor ksize must be at least 3 pixels, got {self.ksize}")
+        if self.sigma <= 0 or self.wavelength <= 0 or self.gamma <= 0:
+            raise PerceptionError(
+                f"Gabor sigma, wavelength and gamma must be positive, got "
+                f"sigma={self.sigma} wavelength={self.wavelength} gamma={self.gamma}"
+            )
+        if self.min_analysis_wavelength_px < 2.5:
+            raise PerceptionError(
+                f"min_analysis_wavelength_px={self.min_analysis_wavelength_px} is below 2.5 px: "
+                "the wavelength would alias after downsampling"
+            )
+
+    @property
+    def decimation(self) -> int:
+        """Whole factor the image is shrunk by before filtering (1 = full resolution)."""
+        return max(1, int(self.wavelength // self.min_analysis_wavelength_px))
+
+    @property
+    def scale(self) -> float:
+        return 1.0 / self.decimation
+
+    def thetas(self) -> np.ndarray:
+        """θ_i = i·π/n; θ is the normal to the stripes a kernel answers to."""
+        return np.arange(self.orientations) * (np.pi / self.orientations)
+
+
+def _odd(value: float) -> int:
+    size = max(3, int(round(value)))
+    return size if size % 2 else size + 1
+
+
+def complex_kernels(config: GaborConfig, scale: float) -> np.ndarray:
+    """(n, k, k) complex64 quadrature kernels at `scale`, unit gain for a matched sinusoid.
+
+    The real part is cv2.getGaborKernel with ψ=0 minus its DC (removed in the shape of the
+    envelope, as for a Morlet wavelet); the imaginary part is the ψ=π/2 kernel, odd and
+    DC-free already. Dividing by half the envelope's sum makes |response| equal the amplitude
+    of a sinusoidal grey-level ripple at the tuned wavelength.
+    """
+    ksize = _odd(config.ksize * scale)
+    sigma, wavelength = config.sigma * scale, config.wavelength * scale
+    half = ksize // 2
+    y, x = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
+    kernels = np.empty((config.orientations, ksize, ksize), np.complex64)
+    for i, theta in enumerate(config.thetas()):
+        xr = x * np.cos(theta) + y * np.sin(theta)
+        yr = -x * np.sin(theta) + y * np.cos(theta)
+        envelope = np.exp(-(xr**2 + (config.gamma * yr) ** 2) / (2 * sigma**2))
+        even = cv2.getGaborKernel((ksize, ksize), sigma, theta, wavelength, config.gamma, 0, ktype=cv2.CV_64F)
+        odd = cv2.getGaborKernel((ksize, ksize), sigma, theta, wavelength, config.gamma, np.pi / 2, ktype=cv2.CV_64F)
+        even = even - envelope * (even.sum() / envelope.sum())
+        kernels[i] = (even + 1j * odd) * (2.0 / envelope.sum())
+    return kernels
+
+
+@lru_cache(maxsize=16)
+def _kernel_spectra(config: GaborConfig, scale: float, padded_shape: tuple[int, int]) -> np.ndarray:
+    """DFTs of the kernels placed with their centre at the origin (n, H, W) complex64."""
+    kernels = complex_kernels(config, scale)
+    half = kernels.shape[1] // 2
+    placed = np.zeros((len(kernels), *padded_shape), np.complex64)
+    placed[:, : kernels.shape[1], : kernels.shape[2]] = kernels
+    placed = np.roll(placed, (-half, -half), axis=(1, 2))
+    spectra = np.fft.fft2(placed).astype(np.complex64)
+    spectra.setflags(write=False)
+    return spectra
+
+
+def orientation_amplitudes(grey: np.ndarray, config: GaborConfig, scale: float, fill: float) -> np.ndarray:
+    """|complex Gabor response| per orientation: (n, H, W) float32 for a float32 (H, W) image.
+
+    The image is padded with `fill` (the cloth's mean grey, which also fills the background) by
+    at least a kernel half-width, so the circular DFT convolution equals linear filtering.
+    """
+    height, width = grey.shape
+    ksize = _odd(config.ksize * scale)
+    padded_shape = (cv2.getOptimalDFTSize(height + ksize), cv2.getOptimalDFTSize(width + ksize))
+    padded = cv2.copyMakeBorder(
+        grey, 0, padded_shape[0] - height, 0, padded_shape[1] - width, cv2.BORDER_CONSTANT, value=fill
+    )
+    image_spectrum = cv2.dft(padded, flags=cv2.DFT_COMPLEX_OUTPUT).view(np.complex64)[..., 0]
+    spectra = _kernel_spectra(config, scale, padded_shape)
+    amplitudes = np.empty((config.orientations, height, width), np.float32)
+    for i in range(config.orientations):
+        product = (image_spectrum * spectra[i]).view(np.float32).reshape(*padded_shape, 2)
+        response = cv2.idft(product, flags=cv2.DFT_COMPLEX_OUTPUT | cv2.DFT_SCALE)
+        amplitudes[i] = cv2.magnitude(response[:height, :width, 0], response[:height, :width, 1])
+    return amplitudes

@@ -1,0 +1,284 @@
+"""mWORD (the seed's Algorithms 1 and 2 plus the operation-point rule) as one pure function.
+
+`analyze(image)` → `MwordResult`: cloth mask and coverage, centre of mass, per-block wrinkle
+magnitude and outward stretch direction, the most wrinkled (centre) block, the operation point and
+a stretch distance. Two findings shape it (see DESIGN.md): the cloth outline is a strong edge that
+would beat every wrinkle, so the background is filled with the cloth's mean grey and responses
+count only inside an eroded mask; and the magnitude is the orientation contrast (max − min over θ
+of the block's summed response) so isotropic texture and flat cloth score ~0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+from .errors import NoClothError, PerceptionError
+from .gabor import GaborConfig, orientation_amplitudes
+from .image import as_bgr
+from .operation_point import choose_operation_block
+from .segmentation import AutoSegmentation, HsvBounds, coverage, segment_cloth
+
+MIN_BLOCK_PX = 8
+
+
+@dataclass(frozen=True)
+class StretchConfig:
+    """How far to stretch, in image pixels.
+
+    "fixed" is the thesis's experimental choice (one distance for mWORD and the human);
+    "magnitude" grows linearly from `min_px` to `max_px` as the centre block's magnitude goes
+    from 0 to `full_scale_magnitude`.
+    """
+
+    mode: Literal["fixed", "magnitude"] = "fixed"
+    fixed_px: float = 90.0
+    min_px: float = 40.0
+    max_px: float = 160.0
+    full_scale_magnitude: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("fixed", "magnitude"):
+            raise PerceptionError(f"stretch mode must be 'fixed' or 'magnitude', got {self.mode!r}")
+        if self.fixed_px <= 0 or not (0 < self.min_px <= self.max_px) or self.full_scale_magnitude <= 0:
+            raise PerceptionError(
+                "stretch distances must be positive with min_px <= max_px, got "
+                f"fixed_px={self.fixed_px} min_px={self.min_px} max_px={self.max_px}"
+            )
+
+    def distance(self, magnitude: float) -> float:
+        if self.mode == "fixed":
+            return self.fixed_px
+        fraction = min(1.0, max(0.0, magnitude / self.full_scale_magnitude))
+        return self.min_px + (self.max_px - self.min_px) * fraction
+
+
+@dataclass(frozen=True)
+class MwordConfig:
+    """Everything `analyze` can be tuned with; the defaults suit a 720² top-down frame.
+
+    `edge_margin_px` is how far inside the cloth outline responses start to count (None: half
+    the kernel size, so no kernel that counts overlaps the outline). `operation_tie_fraction`
+    of the centre block's magnitude is how close two operation candidates must be to count as
+    a tie (broken by outward alignment).
+    """
+
+    hsv: HsvBounds | None = None
+    auto_segmentation: AutoSegmentation = AutoSegmentation()
+    grid: tuple[int, int] = (12, 12)
+    gabor: GaborConfig = GaborConfig()
+    stretch: StretchConfig = StretchConfig()
+    edge_margin_px: float | None = None
+    min_cloth_fraction: float = 0.5
+    operation_tie_fraction: float = 0.02
+
+    def __post_init__(self) -> None:
+        rows, cols = self.grid
+        if rows < 3 or cols < 3:
+            raise PerceptionError(f"the block grid must be at least 3×3 to have neighbours, got {rows}×{cols}")
+
+    @property
+    def margin_px(self) -> float:
+        return self.gabor.ksize / 2 if self.edge_margin_px is None else self.edge_margin_px
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MwordConfig:
+        """Inverse of `to_dict`, for config files; unknown keys are an error, not ignored."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise PerceptionError(f"unknown mWORD config keys {sorted(unknown)}; known: {sorted(known)}")
+        nested = {
+            "hsv": lambda d: None if d is None else HsvBounds(tuple(d["lo"]), tuple(d["hi"])),
+            "auto_segmentation": lambda d: AutoSegmentation(**d),
+            "gabor": lambda d: GaborConfig(**d),
+            "stretch": lambda d: StretchConfig(**d),
+            "grid": lambda d: (int(d[0]), int(d[1])),
+        }
+        kwargs = {k: nested[k](v) if k in nested else v for k, v in data.items()}
+        return cls(**kwargs)
+
+
+@dataclass
+class MwordResult:
+    """Everything mWORD decided about one frame. Pixel frame: (u, v) = (x right, y down)."""
+
+    mask: np.ndarray
+    coverage: float
+    com: tuple[float, float]
+    magnitude: np.ndarray
+    direction: np.ndarray
+    center_block: tuple[int, int]
+    stretch_direction: tuple[float, float]
+    operation_block: tuple[int, int]
+    operation_point: tuple[float, float] | None
+    operation_rule: Literal["neighbour", "centre-fallback", "none"]
+    stretch_distance_px: float
+    image_size: tuple[int, int]
+    grid: tuple[int, int]
+    cloth_fraction: np.ndarray = field(repr=False)
+
+    @property
+    def block_size(self) -> tuple[float, float]:
+        """(height, width) of one block in pixels."""
+        return self.image_size[0] / self.grid[0], self.image_size[1] / self.grid[1]
+
+    def block_center(self, row: int, col: int) -> tuple[float, float]:
+        block_h, block_w = self.block_size
+        return (col + 0.5) * block_w, (row + 0.5) * block_h
+
+    @property
+    def stretch_end(self) -> tuple[float, float] | None:
+        """Where the push ends in pixels: operation point + distance · direction."""
+        if self.operation_point is None:
+            return None
+        u, v = self.operation_point
+        dx, dy = self.stretch_direction
+        return u + dx * self.stretch_distance_px, v + dy * self.stretch_distance_px
+
+    def to_dict(self, include_mask: bool = True) -> dict[str, Any]:
+        data: dict[str, Any] = {
+            "coverage": self.coverage,
+            "com": list(self.com),
+            "image_size": list(self.image_size),
+            "grid": list(self.grid),
+            "magnitude": self.magnitude.astype(float).round(4).tolist(),
+            "direction": self.direction.astype(float).round(4).tolist(),
+            "center_block": list(self.center_block),
+            "stretch_direction": list(self.stretch_direction),
+            "operation_block": list(self.operation_block),
+            "operation_point": None if self.operation_point is None else list(self.operation_point),
+            "operation_rule": self.operation_rule,
+            "stretch_distance_px": self.stretch_distance_px,
+            "stretch_end": None if self.stretch_end is None else list(self.stretch_end),
+        }
+        if include_mask:
+            data["mask"] = self.mask.astype(int).tolist()
+        return data
+
+
+def _block_edges(length: int, count: int) -> np.ndarray:
+    return np.round(np.arange(count) * (length / count)).astype(np.intp)
+
+
+def _block_means(stack: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
+    """Mean of each block for (..., H, W) → (..., rows, cols); blocks may differ by a pixel."""
+    height, width = stack.shape[-2:]
+    row_edges, col_edges = _block_edges(height, grid[0]), _block_edges(width, grid[1])
+    sums = np.add.reduceat(np.add.reduceat(stack, row_edges, axis=-2), col_edges, axis=-1)
+    heights = np.diff(np.append(row_edges, height))
+    widths = np.diff(np.append(col_edges, width))
+    return sums / np.outer(heights, widths)
+
+
+def _check_size(shape: tuple[int, int], config: MwordConfig) -> None:
+    rows, cols = config.grid
+    need_h, need_w = rows * MIN_BLOCK_PX, cols * MIN_BLOCK_PX
+    if shape[0] < need_h or shape[1] < need_w:
+        raise PerceptionError(
+            f"image {shape[1]}×{shape[0]} is too small for a {rows}×{cols} grid: blocks need at least "
+            f"{MIN_BLOCK_PX} px, so at least {need_w}×{need_h}; use a smaller grid (--grid)"
+        )
+
+
+def block_directions(
+    strengths: np.ndarray, thetas: np.ndarray, centers_u: np.ndarray, centers_v: np.ndarray, com: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-block magnitude and outward unit direction from (rows, cols, n) summed responses.
+
+    The argmax θ is the normal to the wrinkles, so d = (cos θ, sin θ); it is flipped when
+    a·d < 0 with a = block centre − CoM (Algorithm 2). Blocks with zero magnitude get d = 0.
+    """
+    magnitude = strengths.max(axis=-1) - strengths.min(axis=-1)
+    theta = thetas[np.argmax(strengths, axis=-1)]
+    direction = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    outward = np.stack([centers_u - com[0], centers_v - com[1]], axis=-1)
+    flip = np.where(np.sum(outward * direction, axis=-1) < 0, -1.0, 1.0)
+    direction *= flip[..., None]
+    direction[magnitude <= 0] = 0.0
+    return magnitude, direction
+
+
+def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordResult:
+    """Run mWORD on one top-down frame. Raises PerceptionError (NoClothError) on bad input."""
+    config = config or MwordConfig()
+    image = as_bgr(image_bgr)
+    height, width = image.shape[:2]
+    _check_size((height, width), config)
+    mask = segment_cloth(image, config.hsv, config.auto_segmentation)
+    if not mask.any():
+        raise NoClothError(
+            "no cloth found in the image: automatic segmentation needs a saturated cloth on a "
+            "low-saturation table; otherwise pass HSV bounds (--hsv-lo/--hsv-hi)"
+        )
+    moments = cv2.moments(mask.astype(np.uint8), binaryImage=True)
+    com = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
+
+    gabor = config.gabor
+    scale = gabor.scale
+    small_size = (max(1, width // gabor.decimation), max(1, height // gabor.decimation))
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    small_grey = cv2.resize(grey, small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    small_fraction = cv2.resize(mask.astype(np.float32), small_size, interpolation=cv2.INTER_AREA)
+    small_mask = small_fraction >= 0.5
+    fill = float(small_grey[small_mask].mean()) if small_mask.any() else float(grey[mask].mean())
+    small_grey[~small_mask] = fill
+    margin = int(round(config.margin_px * scale))
+    valid = small_mask.astype(np.uint8)
+    if margin > 0:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
+        valid = cv2.erode(valid, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+
+    amplitudes = orientation_amplitudes(small_grey, gabor, scale, fill)
+    amplitudes *= valid[None].astype(np.float32)
+    strengths = np.moveaxis(_block_means(amplitudes, config.grid), 0, -1)
+    cloth_fraction = _block_means(small_fraction, config.grid)
+
+    rows, cols = config.grid
+    block_h, block_w = height / rows, width / cols
+    centers_v, centers_u = np.mgrid[0:rows, 0:cols].astype(np.float64)
+    centers_u, centers_v = (centers_u + 0.5) * block_w, (centers_v + 0.5) * block_h
+    magnitude, direction = block_directions(strengths, gabor.thetas(), centers_u, centers_v, com)
+
+    center = np.unravel_index(int(np.argmax(magnitude)), magnitude.shape)
+    center_block = (int(center[0]), int(center[1]))
+    peak = float(magnitude[center_block])
+    stretch = direction[center_block]
+    outward = (centers_u[center_block] - com[0], centers_v[center_block] - com[1])
+    chosen = choose_operation_block(
+        magnitude,
+        center_block,
+        outward,
+        (block_h, block_w),
+        cloth_fraction,
+        config.min_cloth_fraction,
+        config.operation_tie_fraction * peak,
+    )
+    if peak <= 0:
+        operation_block, rule, point = center_block, "none", None
+    else:
+        operation_block = chosen if chosen is not None else center_block
+        rule = "neighbour" if chosen is not None else "centre-fallback"
+        point = (float(centers_u[operation_block]), float(centers_v[operation_block]))
+    return MwordResult(
+        mask=mask,
+        coverage=coverage(mask),
+        com=(float(com[0]), float(com[1])),
+        magnitude=magnitude.astype(np.float32),
+        direction=direction.astype(np.float32),
+        center_block=center_block,
+        stretch_direction=(float(stretch[0]), float(stretch[1])),
+        operation_block=operation_block,
+        operation_point=point,
+        operation_rule=rule,
+        stretch_distance_px=float(config.stretch.distance(peak)),
+        image_size=(height, width),
+        grid=config.grid,
+        cloth_fraction=cloth_fraction.astype(np.float32),
+    )

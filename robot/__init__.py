@@ -1,0 +1,1 @@
+"""Everything that touches the world: Camera/Robot protocols, geometry, hardware and the sim."""
