@@ -27,12 +27,18 @@ from .errors import PerceptionError
 
 @dataclass(frozen=True)
 class GaborConfig:
-    """Gabor bank parameters in full-resolution pixels (OpenCV's names and meaning)."""
+    """Gabor bank parameters in full-resolution pixels (OpenCV's names and meaning).
+
+    The defaults are tuned for a 720² top-down view of a 40 cm cloth (~1 px/mm): wrinkles there are
+    2–4 cm across. OpenCV's sample values (ksize 31, σ 4, λ 10) answer to texture-scale ripples and
+    made mWORD's pushes raise coverage in 6 of 8 simulated easy tasks against 7 of 8 with these,
+    with a third less mean gain.
+    """
 
     orientations: int = 8
-    ksize: int = 31
-    sigma: float = 4.0
-    wavelength: float = 10.0
+    ksize: int = 41
+    sigma: float = 8.0
+    wavelength: float = 20.0
     gamma: float = 0.5
     min_analysis_wavelength_px: float = 3.0
 

@@ -19,8 +19,8 @@ class RidgePatch:
 
     center: tuple[float, float]
     angle_deg: float
-    radius: float = 45.0
-    wavelength: float = 10.0
+    radius: float = 50.0
+    wavelength: float = 20.0
     amplitude: float = 0.35
 
 

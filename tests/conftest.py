@@ -1,3 +1,15 @@
+"""Shared fixtures. Importing `robot` first picks the headless GL backend before mujoco loads."""
+
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pytest
+
+import robot  # noqa: F401  (side effect: MUJOCO_GL)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def sim_cache(tmp_path_factory):
+    """One task-state cache per test run, so tests share built tasks but never a stale one."""
+    path = tmp_path_factory.mktemp("sim-cache")
+    os.environ["MWORD_CACHE"] = str(path)
+    return path

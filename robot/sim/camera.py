@@ -1,0 +1,73 @@
+"""The simulated top-down camera: MuJoCo's offscreen renderer as a `Camera`.
+
+Shadows are off (they put blotchy artefacts on the cloth). The renderer's GL context belongs to
+the thread that created it, so `read()` creates it lazily on first use in the calling thread and
+must keep being called from that thread (the console renders from one frame thread).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+from ..geometry import CameraIntrinsics, look_down_pose
+from ..protocols import DeviceUnavailable, Frame
+from ..gl import DEBIAN_GL_PACKAGES
+from .world import SimWorld
+
+
+class SimCamera:
+    def __init__(self, world: SimWorld) -> None:
+        self.world = world
+        config = world.config
+        self._intrinsics = CameraIntrinsics.from_fovy(config.image_size, config.image_size, config.camera_fovy)
+        self.base_T_cam = look_down_pose((*config.cloth_center, config.camera_height))
+        self._renderer: mujoco.Renderer | None = None
+        self._owner: int | None = None
+        self._index = 0
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self._intrinsics
+
+    def _ensure_renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            size = self.world.config.image_size
+            try:
+                self._renderer = mujoco.Renderer(self.world.model, size, size)
+            except Exception as error:  # mujoco raises FatalError or RuntimeError depending on backend
+                raise DeviceUnavailable(
+                    f"MuJoCo could not open an offscreen GL context ({error}); install Debian's "
+                    f"{DEBIAN_GL_PACKAGES} and set MUJOCO_GL=egl or MUJOCO_GL=osmesa (it must be set "
+                    f"before mujoco is first imported; importing `robot` first sets it; it is "
+                    f"{os.environ.get('MUJOCO_GL')!r} now)"
+                ) from error
+            self._owner = threading.get_ident()
+        elif self._owner != threading.get_ident():
+            raise RuntimeError("SimCamera.read() must be called from the thread that first rendered")
+        return self._renderer
+
+    def read(self) -> Frame:
+        renderer = self._ensure_renderer()
+        with self.world.lock:
+            renderer.update_scene(self.world.data, camera="top")
+            sim_time = float(self.world.data.time)
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        rgb = renderer.render()
+        self._index += 1
+        return Frame(
+            image=np.ascontiguousarray(rgb[..., ::-1]),
+            intrinsics=self._intrinsics,
+            base_T_cam=self.base_T_cam,
+            timestamp=sim_time if sim_time else time.time(),
+            index=self._index,
+        )
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,117 @@
+"""The MJCF of the simulated world, generated from one config so every size is in one place.
+
+The physics values are DESIGN.md's findings on this machine (mujoco 4.0.1, CPU): a 25×25 flex
+grid with bending plasticity (`yield`) so creases persist, the discrete integrator (implicit
+ones are refused for flex elasticity), a ball finger on three slide joints with position
+actuators and a capped z force (a mocap ball cannot drag cloth), and contact bits that let the
+ball touch the cloth but not the table. The world frame is the Panda's base frame: the table
+top is z = 0 and the cloth lies centred in front of the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..geometry import TableGeometry
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    grid: int = 25
+    cloth_size: float = 0.40
+    cloth_mass: float = 0.1
+    cloth_center: tuple[float, float] = (0.50, 0.0)
+    vertex_radius: float = 0.003
+    young: float = 8.7e5
+    bending_yield: float = 0.001
+    friction: float = 0.6
+    finger_radius: float = 0.02
+    finger_friction: float = 1.0
+    press_force: float = 1.0
+    camera_height: float = 0.75
+    camera_fovy: float = 50.0
+    image_size: int = 720
+    timestep: float = 0.008
+    home: tuple[float, float, float] = (0.50, 0.45, 0.30)
+
+    @property
+    def table(self) -> TableGeometry:
+        return TableGeometry(table_z=0.0, cloth_thickness=2 * self.vertex_radius, finger_radius=self.finger_radius)
+
+    @property
+    def corner_vertices(self) -> tuple[int, int, int, int]:
+        """Flex vertex indices of the corners; vertex ix·n + iy sits at grid column ix, row iy."""
+        n = self.grid
+        return 0, n - 1, n * (n - 1), n * n - 1
+
+    def rest_position(self, vertex: int) -> tuple[float, float, float]:
+        """Where a vertex lies in the flat cloth as built."""
+        n, spacing = self.grid, self.cloth_size / (self.grid - 1)
+        ix, iy = divmod(vertex, n)
+        return (
+            self.cloth_center[0] - self.cloth_size / 2 + ix * spacing,
+            self.cloth_center[1] - self.cloth_size / 2 + iy * spacing,
+            self.vertex_radius + 0.001,
+        )
+
+
+def build_xml(config: SimConfig) -> str:
+    n, spacing = config.grid, config.cloth_size / (config.grid - 1)
+    cx, cy = config.cloth_center
+    # One mocap "hand" per corner, built at the corner's rest position: a connect constraint ties
+    # the body2 point that coincides with the anchor at build time, so anchor and vertex coincide.
+    grasps = "\n".join(
+        '    <body name="grasp_{}" mocap="true" pos="{:.6f} {:.6f} {:.6f}"/>'.format(i, *config.rest_position(v))
+        for i, v in enumerate(config.corner_vertices)
+    )
+    welds = "\n".join(
+        f'    <connect name="grasp_{i}" body1="grasp_{i}" body2="cloth_{v}" anchor="0 0 0" active="false"/>'
+        for i, v in enumerate(config.corner_vertices)
+    )
+    return f"""
+<mujoco model="mword-cloth">
+  <option timestep="{config.timestep}" integrator="discrete" solver="CG" tolerance="1e-6" iterations="100" cone="elliptic" impratio="10"/>
+  <visual>
+    <global offwidth="{config.image_size}" offheight="{config.image_size}"/>
+    <quality shadowsize="0"/>
+    <headlight ambient="0.15 0.15 0.15" diffuse="0.25 0.25 0.25" specular="0 0 0"/>
+  </visual>
+  <asset>
+    <material name="table" rgba="0.47 0.47 0.46 1" specular="0" shininess="0"/>
+    <material name="cloth" rgba="0.12 0.32 0.85 1" specular="0" shininess="0"/>
+    <material name="finger" rgba="0.85 0.85 0.82 1" specular="0.2"/>
+  </asset>
+  <worldbody>
+    <light name="sun" directional="true" pos="{cx} {cy} 1" dir="0.45 0.35 -1" castshadow="false"
+           diffuse="0.65 0.65 0.65" specular="0 0 0"/>
+    <geom name="table" type="plane" pos="{cx} {cy} 0" size="0.6 0.5 0.01" material="table"
+          contype="1" conaffinity="1" friction="{config.friction}"/>
+    <camera name="top" pos="{cx} {cy} {config.camera_height}" fovy="{config.camera_fovy}"/>
+    <body name="finger" gravcomp="1">
+      <joint name="finger_x" type="slide" axis="1 0 0" range="-0.2 1.2" damping="0"/>
+      <joint name="finger_y" type="slide" axis="0 1 0" range="-0.7 0.7"/>
+      <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6"/>
+      <geom name="ball" type="sphere" size="{config.finger_radius}" mass="0.1" material="finger"
+            contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}"/>
+    </body>
+{grasps}
+    <flexcomp name="cloth" type="grid" count="{n} {n} 1" spacing="{spacing:.6f} {spacing:.6f} 0.1"
+              pos="{cx} {cy} {config.vertex_radius + 0.001}" dim="2" radius="{config.vertex_radius}"
+              mass="{config.cloth_mass}" material="cloth">
+      <elasticity young="{config.young}" poisson="0.2" thickness="3.5e-4" elastic2d="both" damping="0.01"
+                  yield="0 {config.bending_yield}"/>
+      <contact condim="3" friction="{config.friction}" solref="0.005 1" solimp="0.95 0.99 0.0001"
+               contype="3" conaffinity="3" selfcollide="none"/>
+    </flexcomp>
+  </worldbody>
+  <equality>
+{welds}
+  </equality>
+  <actuator>
+    <position name="drive_x" joint="finger_x" kp="3000" dampratio="1" ctrlrange="-0.2 1.2"/>
+    <position name="drive_y" joint="finger_y" kp="3000" dampratio="1" ctrlrange="-0.7 0.7"/>
+    <position name="drive_z" joint="finger_z" kp="2000" dampratio="1" ctrlrange="-0.1 0.6"
+              forcerange="-{config.press_force} {config.press_force}"/>
+  </actuator>
+</mujoco>
+"""

@@ -1,0 +1,158 @@
+"""The MuJoCo cloth world: physics state and the finger motions everything else is built from.
+
+One lock guards model and data, so a renderer thread can draw a consistent snapshot between
+physics chunks while a push runs on another thread. Finger moves through free air are teleports
+(the finger touches nothing there, and skipping that flight keeps one push near a second of wall
+time); everything that touches the cloth is simulated.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from .model import SimConfig, build_xml
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+CLEARANCE = 0.01  # m of air between the finger and the highest cloth point when moving above it
+
+
+class SimExploded(RuntimeError):
+    """The cloth left the table or went NaN: the physics state is unusable."""
+
+
+class SimWorld:
+    def __init__(self, config: SimConfig = SimConfig()) -> None:
+        self.config = config
+        self.model = mujoco.MjModel.from_xml_string(build_xml(config))
+        self.data = mujoco.MjData(self.model)
+        self.lock = threading.RLock()
+        self._finger_qpos = self.model.joint("finger_x").qposadr[0]
+        self._finger_dof = self.model.joint("finger_x").dofadr[0]
+        self._grasp_mocaps = [self.model.body(f"grasp_{i}").mocapid[0] for i in range(4)]
+        self._grasp_eqs = [self.model.equality(f"grasp_{i}").id for i in range(4)]
+        self.stop_requested = threading.Event()
+        self.reset_flat()
+
+    # --- state ---------------------------------------------------------------------------
+    def reset_flat(self) -> None:
+        """The cloth lying flat where the model puts it, finger at home, settled briefly."""
+        with self.lock:
+            mujoco.mj_resetData(self.model, self.data)
+            self.teleport_finger(self.config.home)
+            self.simulate(0.2)
+
+    def get_state(self) -> np.ndarray:
+        with self.lock:
+            state = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
+            mujoco.mj_getState(self.model, self.data, state, STATE_SPEC)
+            return state
+
+    def set_state(self, state: np.ndarray) -> None:
+        with self.lock:
+            mujoco.mj_setState(self.model, self.data, np.asarray(state, float), STATE_SPEC)
+            mujoco.mj_forward(self.model, self.data)
+
+    def cloth_vertices(self) -> np.ndarray:
+        with self.lock:
+            return self.data.flexvert_xpos.copy()
+
+    def finger_position(self) -> np.ndarray:
+        with self.lock:
+            return self.data.qpos[self._finger_qpos : self._finger_qpos + 3].copy()
+
+    def check_sane(self) -> None:
+        vertices = self.cloth_vertices()
+        if not np.all(np.isfinite(vertices)):
+            raise SimExploded("the cloth simulation produced NaN; reset the task")
+        if vertices[:, 2].min() < -0.01 or vertices[:, 2].max() > 0.5:
+            raise SimExploded("a cloth vertex left the table surface; reset the task")
+
+    # --- stepping ------------------------------------------------------------------------
+    def simulate(self, seconds: float, on_step: Callable[[int], None] | None = None) -> None:
+        """Advance physics; `on_step(i)` may change controls before each step.
+
+        Ends with mj_forward so positions, contacts and renders describe the state reached
+        (after mj_step they lag it by one step), exactly as after `set_state`.
+        """
+        steps = max(1, int(round(seconds / self.model.opt.timestep)))
+        for i in range(steps):
+            with self.lock:
+                if on_step is not None:
+                    on_step(i)
+                mujoco.mj_step(self.model, self.data)
+        with self.lock:
+            mujoco.mj_forward(self.model, self.data)
+
+    def teleport_finger(self, position: tuple[float, float, float] | np.ndarray) -> None:
+        with self.lock:
+            sl = slice(self._finger_qpos, self._finger_qpos + 3)
+            self.data.qpos[sl] = position
+            self.data.qvel[self._finger_dof : self._finger_dof + 3] = 0
+            self.data.ctrl[:3] = position
+            mujoco.mj_forward(self.model, self.data)
+
+    def clear_height(self) -> float:
+        """Finger-centre height that clears the whole cloth."""
+        return float(self.cloth_vertices()[:, 2].max()) + self.config.finger_radius + CLEARANCE
+
+    # --- finger motions ------------------------------------------------------------------
+    def press_drag_lift(
+        self, start_xy: np.ndarray, end_xy: np.ndarray, speed: float = 0.25, press_time: float = 0.15,
+        lift_time: float = 0.12,
+    ) -> list[tuple[float, float, float]]:
+        """Press at start with the capped force, drag to end at `speed` m/s, lift. Returns the
+        finger path sampled along the drag. Stops early if `stop_requested` is set."""
+        start_xy, end_xy = np.asarray(start_xy, float), np.asarray(end_xy, float)
+        above = self.clear_height()
+        self.teleport_finger((start_xy[0], start_xy[1], above))
+        press_target = -0.05  # below the table: the capped force, not the target, sets the press
+        with self.lock:
+            self.data.ctrl[2] = press_target
+        self.simulate(press_time)
+        drag_steps = max(1, int(np.linalg.norm(end_xy - start_xy) / speed / self.model.opt.timestep))
+        path: list[tuple[float, float, float]] = []
+
+        def ramp(i: int) -> None:
+            if self.stop_requested.is_set():
+                return
+            target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
+            self.data.ctrl[0:2] = target
+            if i % 5 == 0:
+                path.append(tuple(float(x) for x in self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
+
+        self.simulate(drag_steps * self.model.opt.timestep, ramp)
+        path.append(tuple(float(x) for x in self.finger_position()))
+        with self.lock:
+            self.data.ctrl[0:2] = self.finger_position()[:2]
+            self.data.ctrl[2] = above
+        self.simulate(lift_time)
+        self.teleport_finger(self.config.home)
+        return path
+
+    def fold_corner(self, corner: int, landing_xy: np.ndarray, height: float = 0.08, seconds: float = 1.2) -> None:
+        """Grasp a corner vertex with a temporary mocap weld, lay it over along an arc to
+        `landing_xy`, lower it onto the cloth and let go (the thesis's hard-task fold)."""
+        vertex = self.config.corner_vertices[corner]
+        start = self.cloth_vertices()[vertex]
+        landing = np.array([landing_xy[0], landing_xy[1], 3 * self.config.vertex_radius])
+        mocap = self._grasp_mocaps[corner]
+        with self.lock:
+            self.data.mocap_pos[mocap] = start
+            self.data.eq_active[self._grasp_eqs[corner]] = 1
+        steps = max(1, int(seconds / self.model.opt.timestep))
+
+        def arc(i: int) -> None:
+            s = (i + 1) / steps
+            point = start + (landing - start) * s
+            point[2] += height * np.sin(np.pi * s)
+            self.data.mocap_pos[mocap] = point
+
+        self.simulate(seconds, arc)
+        self.simulate(0.3)
+        with self.lock:
+            self.data.eq_active[self._grasp_eqs[corner]] = 0
+        self.simulate(0.5)

@@ -1,0 +1,95 @@
+"""Every target is checked here before anything moves: a workspace box, then Panda reachability.
+
+Reachability uses panda-py's analytical IK offline (no robot needed): `ik()` can return NaN for
+reachable low poses, so among `ik_full`'s four solutions the finite, in-limit one nearest the
+reference configuration is taken. The tool points straight down (quaternion xyzw [1, 0, 0, 0]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import make_pose
+from .protocols import TargetRefused
+
+TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
+JOINT_MARGIN = 0.02  # rad kept from every joint limit
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box (metres, robot base frame) the finger centre must stay inside."""
+
+    lower: tuple[float, float, float] = (0.25, -0.35, 0.0)
+    upper: tuple[float, float, float] = (0.80, 0.35, 0.45)
+
+    def check(self, points: np.ndarray, what: str) -> None:
+        for point in np.atleast_2d(points):
+            outside = [axis for axis, (v, lo, hi) in enumerate(zip(point, self.lower, self.upper)) if not lo <= v <= hi]
+            if outside:
+                axes = ", ".join("xyz"[a] for a in outside)
+                raise TargetRefused(
+                    f"{what} at ({point[0]:.3f}, {point[1]:.3f}, {point[2]:.3f}) m is outside the workspace "
+                    f"({axes} out of {self.lower}–{self.upper}); choose a point nearer the cloth's centre"
+                )
+
+
+def _default_reference() -> np.ndarray:
+    from panda_py import constants
+
+    return np.asarray(constants.JOINT_POSITION_START, float)
+
+
+@dataclass
+class PandaReach:
+    """Offline IK for the finger centre: flange = ball centre + `finger_length` straight up."""
+
+    finger_length: float = 0.16
+    q_reference: np.ndarray = field(default_factory=_default_reference)
+
+    def flange_pose(self, finger_center: np.ndarray) -> np.ndarray:
+        return make_pose(TOOL_DOWN, np.asarray(finger_center, float) + [0.0, 0.0, self.finger_length])
+
+    def solve(self, finger_center: np.ndarray, q_near: np.ndarray | None = None) -> np.ndarray | None:
+        """Joint solution nearest `q_near` (default: the reference pose), or None if unreachable."""
+        import panda_py
+        from panda_py import constants
+
+        q_near = self.q_reference if q_near is None else np.asarray(q_near, float)
+        solutions = panda_py.ik_full(self.flange_pose(finger_center), q_near, float(q_near[6]))
+        lower = np.asarray(constants.JOINT_LIMITS_LOWER) + JOINT_MARGIN
+        upper = np.asarray(constants.JOINT_LIMITS_UPPER) - JOINT_MARGIN
+        valid = [q for q in solutions if np.all(np.isfinite(q)) and np.all(q >= lower) and np.all(q <= upper)]
+        if not valid:
+            return None
+        return min(valid, key=lambda q: float(np.linalg.norm(q - q_near)))
+
+    def check(self, points: np.ndarray, what: str) -> list[np.ndarray]:
+        """Solutions for each point in turn (each seeded from the last), or TargetRefused."""
+        solutions, q = [], self.q_reference
+        for point in np.atleast_2d(points):
+            q_next = self.solve(point, q)
+            if q_next is None:
+                raise TargetRefused(
+                    f"{what} at ({point[0]:.3f}, {point[1]:.3f}, {point[2]:.3f}) m is out of the Panda's reach "
+                    "with the tool pointing down; choose a point nearer the robot"
+                )
+            solutions.append(q_next)
+            q = q_next
+        return solutions
+
+
+def push_waypoints(point: np.ndarray, direction: np.ndarray, distance: float, lift: float) -> np.ndarray:
+    """Finger-centre waypoints of a push: above start, on start, on end, above end."""
+    point = np.asarray(point, float)
+    horizontal = np.array([direction[0], direction[1], 0.0], float)
+    norm = np.linalg.norm(horizontal)
+    if norm < 1e-9:
+        raise TargetRefused("the push direction is zero: give a direction with a horizontal component")
+    if not np.isfinite(distance) or distance <= 0:
+        raise TargetRefused(f"the push distance must be a positive number of metres, got {distance}")
+    end = point + horizontal / norm * distance
+    up = np.array([0.0, 0.0, lift])
+    return np.array([point + up, point, end, end + up])

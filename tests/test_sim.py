@@ -1,0 +1,223 @@
+"""The simulated world: determinism, cloth behaviour, refusals, camera geometry, the hard fold."""
+
+import subprocess
+import sys
+import threading
+
+import mujoco
+import numpy as np
+import pytest
+
+from perception import analyze
+from robot.geometry import pixels_to_plane, project_points
+from robot.protocols import Camera, Robot, TargetRefused
+from robot.sim import SimWorld
+from robot.sim.camera import SimCamera
+from robot.sim.robot import SimRobot
+from robot.sim.tasks import build_task, cache_path, edge_vertices, load_task
+
+
+@pytest.fixture(scope="module")
+def sim():
+    world = SimWorld()
+    camera = SimCamera(world)
+    yield world, camera, SimRobot(world)
+    camera.close()
+
+
+def coverage(camera: SimCamera) -> float:
+    return analyze(camera.read().image).coverage
+
+
+def mword_push(world, camera):
+    """mWORD's proposal on the current frame as (finger point, direction, distance) in metres."""
+    frame = camera.read()
+    result = analyze(frame.image)
+    start, end = pixels_to_plane(
+        frame.intrinsics, frame.base_T_cam, np.array([result.operation_point, result.stretch_end]),
+        world.config.table.cloth_top_z,
+    )
+    delta = (end - start)[:2]
+    point = np.array([start[0], start[1], world.config.table.finger_center_z])
+    return point, delta / np.linalg.norm(delta), float(np.linalg.norm(delta)), result.coverage
+
+
+def test_the_sim_is_a_camera_and_a_robot(sim):
+    world, camera, robot = sim
+    assert isinstance(camera, Camera)
+    assert isinstance(robot, Robot)
+    frame = camera.read()
+    assert frame.image.shape == (720, 720, 3) and frame.image.dtype == np.uint8
+
+
+def test_same_seed_gives_the_same_cloth_and_image_bit_for_bit(sim):
+    world, camera, _ = sim
+    build_task(world, "easy", 7)
+    first_vertices, first_image = world.cloth_vertices(), camera.read().image
+    build_task(world, "hard", 8)
+    build_task(world, "easy", 7)
+    assert np.array_equal(world.cloth_vertices(), first_vertices)
+    assert np.array_equal(camera.read().image, first_image)
+    build_task(world, "easy", 9)
+    assert not np.allclose(world.cloth_vertices(), first_vertices)
+
+
+def test_a_cached_task_restores_the_built_state(sim):
+    world, camera, _ = sim
+    assert load_task(world, "easy", 3) is False
+    built = world.cloth_vertices()
+    image = camera.read().image
+    assert cache_path(world, "easy", 3).is_file()
+    world.reset_flat()
+    assert load_task(world, "easy", 3) is True
+    assert np.array_equal(world.cloth_vertices(), built)
+    assert np.array_equal(camera.read().image, image)
+
+
+def test_the_flat_reference_covers_the_whole_cloth(sim):
+    world, camera, _ = sim
+    load_task(world, "flat", 0)
+    intrinsics = camera.intrinsics
+    metres_per_pixel = world.config.camera_height / intrinsics.fx
+    expected = (world.config.cloth_size / metres_per_pixel) ** 2 / (720 * 720)
+    assert coverage(camera) == pytest.approx(expected, rel=0.03)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, seed):
+    world, camera, robot = sim
+    load_task(world, "easy", seed)
+    state = world.get_state()
+    point, direction, distance, before = mword_push(world, camera)
+    robot.push(point, direction, distance)
+    after_good = coverage(camera)
+    world.set_state(state)
+    robot.push(point, -direction, distance)
+    after_bad = coverage(camera)
+    assert after_good > before + 0.003
+    assert after_bad < before
+
+
+def test_creases_persist_instead_of_springing_flat(sim):
+    world, camera, _ = sim
+    load_task(world, "easy", 0)
+    crumpled = coverage(camera)
+    heights = world.cloth_vertices()[:, 2]
+    world.simulate(2.0)
+    assert coverage(camera) == pytest.approx(crumpled, abs=0.01)
+    assert world.cloth_vertices()[:, 2].max() > 0.5 * heights.max()
+
+
+def test_twenty_random_actions_do_not_explode(sim):
+    world, camera, robot = sim
+    load_task(world, "easy", 4)
+    rng = np.random.default_rng(0)
+    done = 0
+    for _ in range(20):
+        vertices = world.cloth_vertices()
+        point = vertices[rng.integers(len(vertices))].copy()
+        point[2] = world.config.table.finger_center_z
+        angle = rng.uniform(0, 2 * np.pi)
+        try:
+            report = robot.push(point, np.array([np.cos(angle), np.sin(angle)]), float(rng.uniform(0.03, 0.12)))
+        except TargetRefused:
+            continue
+        done += 1
+        assert report.duration_s > 0 and report.finger_path
+        vertices = world.cloth_vertices()
+        assert np.all(np.isfinite(vertices))
+        assert vertices[:, 2].min() > -0.01 and vertices[:, 2].max() < 0.3
+        assert np.all(np.abs(vertices[:, :2] - world.config.cloth_center) < 0.6)
+    assert done >= 10
+
+
+@pytest.mark.parametrize(
+    "point,direction,distance,message",
+    [
+        ((0.95, 0.0, 0.023), (1.0, 0.0), 0.05, "outside the workspace"),
+        ((0.5, 0.0, 0.023), (0.0, 1.0), 0.5, "outside the workspace"),
+        ((0.74, 0.33, 0.023), (1.0, 0.0), 0.05, "out of the Panda's reach"),
+        ((0.5, 0.0, 0.023), (0.0, 0.0), 0.05, "direction is zero"),
+        ((0.5, 0.0, 0.023), (1.0, 0.0), -0.05, "positive"),
+    ],
+)
+def test_refused_targets_move_nothing(sim, point, direction, distance, message):
+    world, _, robot = sim
+    load_task(world, "easy", 0)
+    before = world.get_state()
+    with pytest.raises(TargetRefused, match=message):
+        robot.push(np.array(point), np.array(direction), distance)
+    assert np.array_equal(world.get_state(), before)
+
+
+def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim):
+    world, camera, robot = sim
+    load_task(world, "easy", 0)
+    point, direction, _, _ = mword_push(world, camera)
+    timer = threading.Timer(0.25, robot.stop)
+    timer.start()
+    report = robot.push(point, direction, 0.2)
+    timer.join()
+    dragged = np.linalg.norm(np.subtract(report.finger_path[-1][:2], point[:2]))
+    assert dragged < 0.15
+    assert "e-stop" in report.message and "stopped" in robot.state()
+    with pytest.raises(TargetRefused, match="e-stop"):
+        robot.push(point, direction, 0.05)
+    robot.reset_stop()
+    assert robot.state() == "idle"
+
+
+def test_pixel_to_world_to_pixel_in_the_sim_camera(sim):
+    world, camera, _ = sim
+    renderer = mujoco.Renderer(world.model, 720, 720)
+    renderer.enable_segmentation_rendering()
+    ball = world.model.geom("ball").id
+    try:
+        for target in [(0.5, 0.0, 0.05), (0.62, 0.1, 0.05), (0.35, -0.2, 0.08), (0.7, 0.25, 0.02)]:
+            world.teleport_finger(target)
+            renderer.update_scene(world.data, camera="top")
+            segmentation = renderer.render()
+            rows, cols = np.nonzero((segmentation[..., 0] == ball) & (segmentation[..., 1] == mujoco.mjtObj.mjOBJ_GEOM))
+            seen = np.array([cols.mean(), rows.mean()])
+            projected = project_points(camera.intrinsics, camera.base_T_cam, np.array([target]))[0]
+            assert np.linalg.norm(seen - projected) < 0.6
+            back = pixels_to_plane(camera.intrinsics, camera.base_T_cam, projected[None], target[2])[0]
+            assert back == pytest.approx(target, abs=1e-9)
+    finally:
+        renderer.close()
+        world.teleport_finger(world.config.home)
+
+
+def test_the_hard_task_has_a_folded_corner(sim):
+    world, camera, _ = sim
+    easy, hard = [], []
+    for seed in range(3):
+        load_task(world, "easy", seed)
+        easy.append(coverage(camera))
+        load_task(world, "hard", seed)
+        hard.append(coverage(camera))
+        vertices = world.cloth_vertices()[:, :2]
+        outline = vertices[edge_vertices(world.config.grid)]
+        corners = vertices[list(world.config.corner_vertices)]
+        # a folded corner lies over the cloth: far from every other outline vertex's ring
+        inside = [np.linalg.norm(corner - vertices.mean(0)) < np.linalg.norm(outline - vertices.mean(0), axis=1).max() * 0.6
+                  for corner in corners]
+        assert any(inside), f"seed {seed}: no corner lies over the cloth"
+    assert np.mean(hard) < np.mean(easy)
+    load_task(world, "flat", 0)
+    assert max(hard) < coverage(camera)
+
+
+def test_missing_gl_names_the_debian_packages():
+    code = (
+        "from robot.sim import SimWorld\n"
+        "from robot.sim.camera import SimCamera\n"
+        "from robot.protocols import DeviceUnavailable\n"
+        "try:\n"
+        "    SimCamera(SimWorld()).read()\n"
+        "except DeviceUnavailable as e:\n"
+        "    print(e)\n"
+    )
+    env = {"MUJOCO_GL": "glx", "PATH": "/usr/bin:/bin"}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    assert "libegl1" in run.stdout and "MUJOCO_GL=egl" in run.stdout, run.stdout + run.stderr
