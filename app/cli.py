@@ -6,14 +6,20 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 
+from .actions import ActionError
 from .imageio import ImageFileError, read_image, write_image
+from .session import SessionError
+from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 
-USER_ERRORS: tuple[type[Exception], ...] = (PerceptionError, ImageFileError, OSError)
+USER_ERRORS: tuple[type[Exception], ...] = (
+    PerceptionError, ImageFileError, ActionError, SessionError, DeviceUnavailable, TargetRefused, RobotFault, OSError,
+)
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
@@ -35,6 +41,60 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_trial(args: argparse.Namespace) -> int:
+    from .backends import sim_backend
+    from .engine import TrialConfig, TrialEngine, StopRule
+    from .policies import make_policy
+
+    if args.backend != "sim":
+        raise ActionError("headless trials run on the simulated world only (--backend sim)")
+    config = TrialConfig(stop=StopRule(max_steps=args.max_steps))
+    policy = make_policy(args.policy, config.mword, args.seed)
+    backend = sim_backend()
+    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, config, Path(args.sessions),
+                         backend.tasks)
+    try:
+        engine.start_trial(policy.name, args.task, args.seed, Path(args.out) if args.out else None)
+        engine.run_policy(policy, on_step=lambda r: print(
+            f"step {r['step']}: coverage {r['coverage']:.4f} rC {r['relative_coverage']:.3f}", file=sys.stderr))
+        print(json.dumps(engine.summary()))
+    finally:
+        engine.close()
+        backend.close()
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import time
+
+    from robot.live import LiveCamera
+
+    from .backends import choose_backend
+    from .console import Console
+    from .engine import TrialEngine
+
+    backend = choose_backend(args.backend, args.camera, args.robot_host, notice=lambda line: print(line, file=sys.stderr))
+    backend.camera = LiveCamera(backend.camera)
+    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=Path(args.sessions),
+                         tasks=backend.tasks)
+    if backend.tasks is not None:
+        backend.tasks.load(args.task, args.seed)
+    engine.observe()
+    console = Console(backend, engine, args.host, args.port, args.task, args.seed)
+    print(f"mword console on http://{args.host}:{console.server.get_port()} ({backend.name}); Ctrl-C to stop",
+          file=sys.stderr, flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        console.stop()
+        engine.close()
+        backend.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mword", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -47,6 +107,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=12, metavar="N", help="N×N blocks (default 12)")
     p.add_argument("--orientations", type=int, default=8, metavar="N", help="Gabor orientations (default 8)")
     p.set_defaults(handler=cmd_analyze)
+
+    from .policies import available_policies
+
+    p = commands.add_parser("trial", help="run one whole trial headless and write its session")
+    p.add_argument("--backend", default="sim", choices=["sim"], help="only the simulated world runs headless")
+    p.add_argument("--policy", default="mword", choices=sorted(available_policies()))
+    p.add_argument("--task", default="easy", choices=["easy", "hard"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=8)
+    p.add_argument("--out", metavar="DIR", help="session folder (default sessions/<id>/)")
+    p.add_argument("--sessions", default="sessions", metavar="DIR", help=argparse.SUPPRESS)
+    p.set_defaults(handler=cmd_trial)
+
+    p = commands.add_parser("serve", help="start the browser console (simulated world when no hardware)")
+    p.add_argument("--backend", default="sim", choices=["sim", "franka"])
+    p.add_argument("--camera", default="sim", metavar="sim|realsense|PATH", help="camera, or a folder/recording to play")
+    p.add_argument("--robot-host", default=None, metavar="HOST", help="Franka FCI hostname (with --backend franka)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--task", default="easy", choices=["easy", "hard"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
+    p.set_defaults(handler=cmd_serve)
     return parser
 
 

@@ -1,0 +1,84 @@
+"""Actions in pixels (what a policy or a human decides) and in metres (what the robot gets).
+
+Both the human's two clicks and mWORD's proposal become the same `PixelAction`, and one function
+maps it through the camera geometry onto the table, so the two arms of a comparison differ only in
+who chose the pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from robot.geometry import TableGeometry, pixels_to_plane
+from robot.protocols import Frame
+
+
+class ActionError(ValueError):
+    """An action that cannot be executed as given (off the image, zero length, ...)."""
+
+
+@dataclass(frozen=True)
+class PixelAction:
+    """Press at `start` and drag to `end`, both (u, v) pixels; `source` names who decided."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    source: str
+
+    @classmethod
+    def from_clicks(
+        cls, first: tuple[float, float], second: tuple[float, float], distance_px: float, source: str = "human"
+    ) -> PixelAction:
+        """The thesis's baseline: first click = operation point, direction first → second,
+        the fixed stretch distance shared with mWORD."""
+        delta = np.subtract(second, first)
+        length = float(np.linalg.norm(delta))
+        if length < 3.0:
+            raise ActionError("the two clicks are at the same place: click the point, then a direction away from it")
+        end = np.add(first, delta / length * distance_px)
+        return cls(tuple(map(float, first)), (float(end[0]), float(end[1])), source)
+
+    @property
+    def length_px(self) -> float:
+        return float(np.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"start": list(self.start), "end": list(self.end), "source": self.source}
+
+
+@dataclass(frozen=True)
+class WorldAction:
+    """The push in the robot base frame: finger-centre point, horizontal unit direction, metres."""
+
+    point: tuple[float, float, float]
+    direction: tuple[float, float]
+    distance: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"point": list(self.point), "direction": list(self.direction), "distance": self.distance}
+
+
+def check_on_image(action: PixelAction, width: int, height: int) -> None:
+    u, v = action.start
+    if not (0 <= u < width and 0 <= v < height):
+        raise ActionError(f"the operation point ({u:.0f}, {v:.0f}) is off the {width}×{height} image")
+
+
+def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> WorldAction:
+    """Both pixels onto the cloth-top plane; the finger centre sits one ball radius above."""
+    check_on_image(action, frame.intrinsics.width, frame.intrinsics.height)
+    if action.length_px < 1.0:
+        raise ActionError("the push has zero length: give a direction")
+    start, end = pixels_to_plane(
+        frame.intrinsics, frame.base_T_cam, np.array([action.start, action.end]), table.cloth_top_z
+    )
+    delta = (end - start)[:2]
+    distance = float(np.linalg.norm(delta))
+    return WorldAction(
+        point=(float(start[0]), float(start[1]), table.finger_center_z),
+        direction=(float(delta[0] / distance), float(delta[1] / distance)),
+        distance=distance,
+    )

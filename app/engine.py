@@ -1,0 +1,287 @@
+"""The trial engine: observe → analyze → decide → act → log → stop rule.
+
+The console and the headless `mword trial` drive this same object, so a trial means the same
+thing in both. It is thread-safe: one action at a time (a second one while the robot moves is
+refused, not queued), and every completed step is on disk before `execute` returns.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from perception import MwordConfig, MwordResult, NoClothError, analyze
+from robot.geometry import TableGeometry
+from robot.protocols import Camera, Frame, PushReport, Robot, RobotFault, TargetRefused
+
+from .actions import ActionError, PixelAction, WorldAction, to_world
+from .policies import Policy
+from .session import SessionWriter, new_session_id, now_iso
+
+
+class EngineBusy(RuntimeError):
+    """An action arrived while another one is running."""
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """The thesis's stop criterion: relative coverage above 0.99, or the step budget spent."""
+
+    target_relative_coverage: float = 0.99
+    max_steps: int = 8
+
+    def reason(self, steps: int, relative_coverage: float | None) -> str | None:
+        if relative_coverage is not None and relative_coverage > self.target_relative_coverage:
+            return f"flat: relative coverage {relative_coverage:.3f} > {self.target_relative_coverage}"
+        if steps >= self.max_steps:
+            return f"step limit: {steps} of {self.max_steps} steps taken"
+        return None
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    mword: MwordConfig = MwordConfig()
+    stop: StopRule = StopRule()
+
+    @property
+    def stretch_px(self) -> float:
+        """The fixed stretch distance the human's clicks share with mWORD."""
+        return self.mword.stretch.fixed_px
+
+
+class TaskControl(Protocol):
+    """What a simulated world adds: putting the cloth into a task's state (None on hardware)."""
+
+    def load(self, task: str, seed: int) -> None: ...
+
+
+@dataclass
+class Observation:
+    frame: Frame
+    result: MwordResult | None
+    coverage: float
+    problem: str | None = None
+
+
+@dataclass
+class TrialState:
+    policy: str
+    task: str | None
+    seed: int | None
+    folder: Path
+    coverages: list[float] = field(default_factory=list)
+    stop_reason: str | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.coverages) - 1
+
+
+def mword_summary(result: MwordResult | None) -> dict[str, Any] | None:
+    if result is None:
+        return None
+    return {
+        "center_block": list(result.center_block),
+        "stretch_direction": list(result.stretch_direction),
+        "operation_point": None if result.operation_point is None else list(result.operation_point),
+        "stretch_end": None if result.stretch_end is None else list(result.stretch_end),
+        "operation_rule": result.operation_rule,
+        "max_magnitude": float(result.magnitude.max()),
+        "com": list(result.com),
+    }
+
+
+class TrialEngine:
+    def __init__(
+        self,
+        camera: Camera,
+        robot: Robot,
+        table: TableGeometry,
+        backend: str,
+        config: TrialConfig = TrialConfig(),
+        sessions_root: Path = Path("sessions"),
+        tasks: TaskControl | None = None,
+    ) -> None:
+        self.camera, self.robot, self.table, self.backend = camera, robot, table, backend
+        self.config, self.sessions_root, self.tasks = config, Path(sessions_root), tasks
+        self.reference_coverage: float | None = None
+        self.trial: TrialState | None = None
+        self.last: Observation | None = None
+        self._writer: SessionWriter | None = None
+        self._action_lock = threading.Lock()
+        self._state_lock = threading.RLock()
+
+    # --- observing ---------------------------------------------------------------------------
+    def observe(self) -> Observation:
+        frame = self.camera.read()
+        try:
+            result = analyze(frame.image, self.config.mword)
+            observation = Observation(frame, result, result.coverage)
+        except NoClothError as error:
+            observation = Observation(frame, None, 0.0, str(error))
+        with self._state_lock:
+            self.last = observation
+        return observation
+
+    def relative(self, coverage: float) -> float | None:
+        return None if not self.reference_coverage else coverage / self.reference_coverage
+
+    def capture_reference(self) -> float:
+        """Measure the flat cloth (the thesis's IC). In sim the flat cloth is loaded first."""
+        with self._action_lock:
+            if self.tasks is not None:
+                self.tasks.load("flat", 0)
+            observation = self.observe()
+            if observation.result is None:
+                raise ActionError(f"cannot capture the flat reference: {observation.problem}")
+            self.reference_coverage = observation.coverage
+            if self._writer is not None:
+                self._writer.update_header(reference_coverage=self.reference_coverage)
+            return self.reference_coverage
+
+    # --- trials ------------------------------------------------------------------------------
+    def start_trial(
+        self, policy: str, task: str | None = None, seed: int | None = None, out: Path | None = None
+    ) -> TrialState:
+        """Begin a session: (sim) measure the flat reference and load the task; record step 0."""
+        if self.tasks is not None:
+            if task is None or seed is None:
+                raise ActionError("a simulated trial needs a task and a seed")
+            self.capture_reference()
+            with self._action_lock:
+                self.tasks.load(task, seed)
+        if self.reference_coverage is None:
+            raise ActionError("capture the flat reference first: flatten the cloth by hand, then 'Capture flat'")
+        with self._action_lock:
+            self.close()
+            folder = Path(out) if out is not None else self.sessions_root / new_session_id(policy)
+            intrinsics = self.camera.intrinsics
+            self._writer = SessionWriter(folder, {
+                "backend": self.backend,
+                "camera": {"intrinsics": intrinsics.to_dict()},
+                "policy": policy,
+                "task": task,
+                "seed": seed,
+                "config": {"mword": self.config.mword.to_dict(), "stop": vars(self.config.stop)},
+                "reference_coverage": self.reference_coverage,
+            })
+            with self._state_lock:
+                self.trial = TrialState(policy, task, seed, folder)
+            observation = self.observe()
+            self._record(observation, started=now_iso(), action=None, world=None, report=None)
+            return self.trial
+
+    def _record(
+        self, observation: Observation, started: str, action: PixelAction | None, world: WorldAction | None,
+        report: PushReport | None, fault: str | None = None,
+    ) -> dict[str, Any]:
+        assert self.trial is not None and self._writer is not None
+        step = len(self.trial.coverages)
+        coverage = observation.coverage
+        initial = self.trial.coverages[0] if self.trial.coverages else coverage
+        reference = self.reference_coverage or 0.0
+        improvement = (coverage - initial) / (reference - initial) if reference - initial > 1e-9 else None
+        record = {
+            "step": step,
+            "policy": action.source if action else "observation",
+            "started": started,
+            "ended": now_iso(),
+            "coverage": coverage,
+            "relative_coverage": self.relative(coverage),
+            "normalized_improvement": improvement,
+            "action": None if action is None else {"pixels": action.to_dict(), "metres": world.to_dict() if world else None},
+            "robot": None if report is None else {
+                "message": report.message, "duration_s": report.duration_s, "sim_time_s": report.sim_time_s,
+                "start": list(report.start), "end": list(report.end),
+            },
+            "fault": fault,
+            "problem": observation.problem,
+            "mword": mword_summary(observation.result),
+            "frame": self._writer.write_frame(step, observation.frame.image),
+        }
+        self._writer.append_step(record)
+        with self._state_lock:
+            self.trial.coverages.append(coverage)
+            self.trial.stop_reason = self.config.stop.reason(self.trial.steps, self.relative(coverage))
+        return record
+
+    # --- acting --------------------------------------------------------------------------------
+    def propose(self, policy: Policy) -> PixelAction:
+        observation = self.last or self.observe()
+        if observation.result is None:
+            raise ActionError(f"no proposal: {observation.problem}")
+        return policy.decide(observation.frame.image, observation.result)
+
+    def execute(self, action: PixelAction) -> dict[str, Any]:
+        """Send one action to the robot and record the step. Raises ActionError, EngineBusy,
+        robot.protocols.TargetRefused (nothing moved, nothing recorded) or RobotFault (the step
+        is recorded with the fault before the error is raised)."""
+        if not self._action_lock.acquire(blocking=False):
+            raise EngineBusy("the robot is moving: wait for the current step to finish")
+        try:
+            if self.trial is None:
+                raise ActionError("no trial is running: start one first")
+            if self.trial.stop_reason:
+                raise ActionError(f"the trial has stopped ({self.trial.stop_reason}); start a new one")
+            observation = self.last or self.observe()
+            world = to_world(action, observation.frame, self.table)
+            point, direction = np.array(world.point), np.array(world.direction)
+            self.robot.check_push(point, direction, world.distance)
+            started = now_iso()
+            try:
+                report = self.robot.push(point, direction, world.distance)
+            except RobotFault as fault:
+                self._record(self.observe(), started, action, world, None, fault=str(fault))
+                raise
+            return self._record(self.observe(), started, action, world, report)
+        finally:
+            self._action_lock.release()
+
+    def run_policy(
+        self, policy: Policy, should_continue: Callable[[], bool] = lambda: True,
+        on_step: Callable[[dict[str, Any]], None] | None = None,
+    ) -> str:
+        """Let a policy act until the stop rule (or `should_continue` says no). Returns why it stopped.
+
+        A proposal the safety checks refuse, or none at all, ends the trial: a deterministic policy
+        would only propose the same refused push again.
+        """
+        while self.trial is not None and self.trial.stop_reason is None and should_continue():
+            try:
+                record = self.execute(self.propose(policy))
+            except (TargetRefused, ActionError) as error:
+                with self._state_lock:
+                    self.trial.stop_reason = f"{policy.name} could not act: {error}"
+                break
+            if on_step is not None:
+                on_step(record)
+        if self.trial is None:
+            return "no trial"
+        return self.trial.stop_reason or "stopped by the operator"
+
+    @property
+    def busy(self) -> bool:
+        return self._action_lock.locked()
+
+    def summary(self) -> dict[str, Any]:
+        assert self.trial is not None
+        coverages = self.trial.coverages
+        return {
+            "session": str(self.trial.folder),
+            "steps": self.trial.steps,
+            "reference_coverage": self.reference_coverage,
+            "initial_coverage": coverages[0],
+            "final_coverage": coverages[-1],
+            "relative_coverage": self.relative(coverages[-1]),
+            "stop_reason": self.trial.stop_reason,
+        }
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

@@ -1,0 +1,32 @@
+"""Policy discovery: every module here with a `POLICY` class is available by its `name`."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+from perception import MwordConfig
+
+from .base import Policy, PolicyFactory
+
+HUMAN = "human"
+
+
+def available_policies() -> dict[str, PolicyFactory]:
+    found: dict[str, PolicyFactory] = {}
+    for module_info in pkgutil.iter_modules(__path__):
+        module = importlib.import_module(f"{__name__}.{module_info.name}")
+        factory = getattr(module, "POLICY", None)
+        if factory is not None:
+            found[factory.name] = factory
+    return dict(sorted(found.items()))
+
+
+def make_policy(name: str, config: MwordConfig, seed: int = 0) -> Policy:
+    policies = available_policies()
+    if name not in policies:
+        raise ValueError(f"unknown policy {name!r}: choose one of {', '.join(policies)}")
+    return policies[name](config, seed)
+
+
+__all__ = ["HUMAN", "Policy", "available_policies", "make_policy"]

@@ -1,0 +1,72 @@
+"""A camera run in its own thread: the console's live view and the engine share one stream.
+
+Some backends must be read from one thread (MuJoCo's GL context belongs to its creator; the
+RealSense pipeline is best drained continuously), so one reader thread owns the camera.
+`latest()` never blocks (the live view); `read()` waits for a frame whose capture began after
+the call, so the engine never measures coverage on a picture taken before the push ended.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from .geometry import CameraIntrinsics
+from .protocols import Camera, DeviceUnavailable, Frame
+
+
+class LiveCamera:
+    def __init__(self, camera: Camera, fps: float = 30.0) -> None:
+        self.camera = camera
+        self.period = 1.0 / fps
+        self._condition = threading.Condition()
+        self._latest: Frame | None = None
+        self._latest_began = -1.0
+        self._error: BaseException | None = None
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name="live-camera", daemon=True)
+        self._thread.start()
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self.camera.intrinsics
+
+    def _run(self) -> None:
+        try:
+            while self._running:
+                began = time.monotonic()
+                try:
+                    frame = self.camera.read()
+                except BaseException as error:  # surfaced to readers; the thread ends
+                    with self._condition:
+                        self._error = error
+                        self._condition.notify_all()
+                    return
+                with self._condition:
+                    self._latest, self._latest_began = frame, began
+                    self._condition.notify_all()
+                time.sleep(max(0.0, self.period - (time.monotonic() - began)))
+        finally:
+            self.camera.close()  # in this thread: a GL context can only be released where it is current
+
+    def latest(self) -> Frame | None:
+        with self._condition:
+            if self._error is not None:
+                raise DeviceUnavailable(f"the camera stopped: {self._error}") from self._error
+            return self._latest
+
+    def read(self, timeout: float = 10.0) -> Frame:
+        asked = time.monotonic()
+        with self._condition:
+            ready = self._condition.wait_for(
+                lambda: self._error is not None or self._latest_began >= asked or not self._running, timeout
+            )
+            if self._error is not None:
+                raise DeviceUnavailable(f"the camera stopped: {self._error}") from self._error
+            if not ready or self._latest is None:
+                raise DeviceUnavailable(f"no new camera frame within {timeout:.0f} s")
+            return self._latest
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=5)

@@ -1,0 +1,123 @@
+"""The trial engine and sessions without a browser, on the simulated world."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app.actions import ActionError, PixelAction
+from app.backends import sim_backend
+from app.engine import EngineBusy, StopRule, TrialConfig, TrialEngine
+from app.policies import available_policies, make_policy
+from app.session import FORMAT_VERSION, SessionError, load_session
+from robot.protocols import TargetRefused
+
+
+@pytest.fixture(scope="module")
+def backend():
+    backend = sim_backend()
+    yield backend
+    backend.close()
+
+
+@pytest.fixture
+def engine(backend, tmp_path):
+    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=tmp_path,
+                         tasks=backend.tasks)
+    yield engine
+    engine.close()
+
+
+def test_policies_are_discovered_by_name():
+    assert {"mword", "random"} <= set(available_policies())
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy("nope", TrialConfig().mword)
+
+
+def test_a_trial_records_step_zero_then_each_action(engine, tmp_path):
+    trial = engine.start_trial("mword", "easy", 0)
+    assert trial.folder.parent == tmp_path
+    session = load_session(trial.folder)
+    assert session.header["format_version"] == FORMAT_VERSION
+    assert session.header["task"] == "easy" and session.header["seed"] == 0
+    assert session.header["reference_coverage"] == pytest.approx(engine.reference_coverage)
+    assert session.header["camera"]["intrinsics"]["width"] == 720
+    assert len(session.steps) == 1 and session.steps[0]["action"] is None
+    action = engine.propose(make_policy("mword", engine.config.mword))
+    record = engine.execute(action)
+    session = load_session(trial.folder)
+    assert [s["step"] for s in session.steps] == [0, 1]
+    step = session.steps[1]
+    assert step == json.loads(json.dumps(record))
+    assert step["action"]["pixels"]["start"] == list(action.start)
+    metres = step["action"]["metres"]
+    assert metres["distance"] == pytest.approx(0.087, abs=0.01)
+    assert step["relative_coverage"] == pytest.approx(step["coverage"] / engine.reference_coverage)
+    assert session.frame_path(step).is_file()
+    assert step["mword"]["operation_point"] is not None
+
+
+def test_the_stop_rule_ends_a_policy_run(engine):
+    engine.config = TrialConfig(stop=StopRule(max_steps=2))
+    engine.start_trial("random", "easy", 1)
+    reason = engine.run_policy(make_policy("random", engine.config.mword, seed=1))
+    assert engine.trial.steps <= 2
+    assert "step limit" in reason or "could not act" in reason
+    with pytest.raises(ActionError, match="stopped"):
+        engine.execute(PixelAction((360, 360), (400, 360), "human"))
+
+
+def test_stop_rule_thresholds():
+    rule = StopRule(0.99, 8)
+    assert rule.reason(3, 0.995).startswith("flat")
+    assert rule.reason(8, 0.5).startswith("step limit")
+    assert rule.reason(3, 0.99) is None
+
+
+def test_bad_actions_are_refused_and_nothing_is_logged(engine):
+    trial = engine.start_trial("human", "easy", 0)
+    world = engine.tasks.world
+    before = world.get_state()
+    bad = [
+        (PixelAction((-5, 10), (40, 10), "human"), ActionError, "off the"),
+        (PixelAction((360, 360), (360, 360), "human"), ActionError, "zero length"),
+        (PixelAction((715, 360), (790, 360), "human"), TargetRefused, "outside the workspace|reach"),
+    ]
+    for action, error, message in bad:
+        with pytest.raises(error, match=message):
+            engine.execute(action)
+    assert len(load_session(trial.folder).steps) == 1
+    assert np.array_equal(world.get_state(), before)
+    with pytest.raises(ActionError, match="same place"):
+        PixelAction.from_clicks((100, 100), (100.5, 100), 90)
+
+
+def test_a_second_action_while_moving_is_refused(engine):
+    engine.start_trial("mword", "easy", 0)
+    engine._action_lock.acquire()
+    try:
+        with pytest.raises(EngineBusy, match="moving"):
+            engine.execute(PixelAction((360, 360), (400, 360), "human"))
+    finally:
+        engine._action_lock.release()
+
+
+def test_partial_and_corrupt_sessions(engine, tmp_path):
+    trial = engine.start_trial("mword", "easy", 0)
+    engine.execute(engine.propose(make_policy("mword", engine.config.mword)))
+    engine.close()
+    steps = trial.folder / "steps.jsonl"
+    steps.write_text(steps.read_text() + '{"step": 2, "cover')  # crash mid-write
+    session = load_session(trial.folder)
+    assert len(session.steps) == 2 and session.truncated
+    lines = steps.read_text().splitlines()
+    steps.write_text(lines[0] + "\nnot json\n")
+    with pytest.raises(SessionError, match=r"steps.jsonl:2: not valid JSON"):
+        load_session(trial.folder)
+    header = trial.folder / "session.json"
+    data = json.loads(header.read_text())
+    header.write_text(json.dumps({**data, "format_version": 99}))
+    with pytest.raises(SessionError, match="format_version 99"):
+        load_session(trial.folder)
+    with pytest.raises(SessionError, match="not a session folder"):
+        load_session(tmp_path / "elsewhere")
