@@ -91,7 +91,8 @@ class Console:
         self.width, self.height = intrinsics.width, intrinsics.height
         self.render_w, self.render_h = 1.0, self.height / self.width
         self.frames_sent = 0
-        self.clicks_handled: list[float] = []  # callback latency samples, for the bench
+        self.click_log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
+        self._layer_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._build_scene()
         self._build_gui(task, seed)
         self._running = True
@@ -284,7 +285,7 @@ class Console:
         except EXPECTED_ERRORS as error:
             self._notify(event.client, "Click ignored", str(error), "yellow")
         finally:
-            self.clicks_handled.append(time.perf_counter() - started)
+            self.click_log.append((started, time.perf_counter() - started))
             self._refresh_status()
 
     def _handle_click(self, pixel: tuple[float, float]) -> None:
@@ -371,29 +372,55 @@ class Console:
         lines.append(f"_{self.state.message}_")
         self.status.content = "  \n".join(lines)
 
-    def compose(self, image: np.ndarray) -> np.ndarray:
-        """The frame with the toggled mWORD layers, the pending click and the planned arrow."""
-        layers = OverlayLayers(**{name: box.value for name, box in self.layer_boxes.items()})
-        observation = self.engine.last
-        show_mword = observation is not None and observation.result is not None and self.state.mode != HUMAN
-        out = image
-        if observation is not None and observation.result is not None:
-            mword_layers = OverlayLayers(heatmap=layers.heatmap, arrows=layers.arrows, com=layers.com,
-                                         center_block=layers.center_block, action=False)
-            out = draw_overlay(image, observation.result, mword_layers)
+    def _mword_layer(self, observation: Any, layers: OverlayLayers) -> tuple[np.ndarray, np.ndarray]:
+        """mWORD's drawing for one observation and the mask of the pixels it touches, cached:
+        per frame only those pixels are copied over the live image (cheap), instead of redrawing
+        the heatmap and 144 arrows 30 times a second."""
+        key = (id(observation), layers)
+        if self._layer_cache is None or self._layer_cache[0] != key:
+            base = observation.frame.image
+            drawn = draw_overlay(base, observation.result, layers)
+            mask = np.any(drawn != base, axis=2).astype(np.uint8)
+            self._layer_cache = (key, drawn, mask)
+        return self._layer_cache[1], self._layer_cache[2]
+
+    def overlay_key(self) -> tuple:
         with self.lock:
             clicks, proposal = self.state.clicks, self.state.proposal
-            if layers.action and show_mword and proposal is not None:
-                draw_arrow(out, proposal.start, proposal.end, PROPOSED, 3)
-                cv2.circle(out, (int(proposal.start[0]), int(proposal.start[1])), 8, PROPOSED, -1, cv2.LINE_AA)
-            if clicks.pending is not None:
-                cv2.circle(out, (int(clicks.pending[0]), int(clicks.pending[1])), 9, PENDING, 3, cv2.LINE_AA)
-            if clicks.planned is not None:
-                draw_arrow(out, clicks.planned.start, clicks.planned.end, PLANNED, 3)
+            return (id(self.engine.last), tuple(box.value for box in self.layer_boxes.values()), self.state.mode,
+                    clicks.pending, clicks.planned, proposal, self.engine.busy)
+
+    def compose(self, image: np.ndarray) -> np.ndarray:
+        """The frame with the toggled mWORD layers, the pending click and the planned arrow.
+
+        While the robot moves the last analysis describes a cloth that no longer exists, so only
+        the raw frame is shown until the new observation arrives.
+        """
+        flags = {name: box.value for name, box in self.layer_boxes.items()}
+        observation = self.engine.last
+        out = image.copy()
+        analysed = observation is not None and observation.result is not None and not self.engine.busy
+        if analysed and any(flags[name] for name in ("heatmap", "arrows", "com", "center_block")):
+            layers = OverlayLayers(heatmap=flags["heatmap"], arrows=flags["arrows"], com=flags["com"],
+                                   center_block=flags["center_block"], action=False)
+            drawn, mask = self._mword_layer(observation, layers)
+            cv2.copyTo(drawn, mask, out)
+        with self.lock:
+            pending, planned, proposal = self.state.clicks.pending, self.state.clicks.planned, self.state.proposal
+        if flags["action"] and analysed and self.state.mode != HUMAN and proposal is not None:
+            draw_arrow(out, proposal.start, proposal.end, PROPOSED, 3)
+            cv2.circle(out, (int(proposal.start[0]), int(proposal.start[1])), 8, PROPOSED, -1, cv2.LINE_AA)
+        if pending is not None:
+            cv2.circle(out, (int(pending[0]), int(pending[1])), 9, PENDING, 3, cv2.LINE_AA)
+        if planned is not None:
+            draw_arrow(out, planned.start, planned.end, PLANNED, 3)
         return out
 
     def _frame_loop(self) -> None:
-        last_index = -1
+        """Send a frame when the picture or what is drawn on it changed (viser would drop an
+        identical image anyway; skipping it here saves the drawing and the JPEG encode)."""
+        last_image: np.ndarray | None = None
+        last_key: tuple | None = None
         while self._running:
             began = time.monotonic()
             try:
@@ -402,10 +429,15 @@ class Console:
                 self._report(str(error))
                 time.sleep(0.5)
                 continue
-            if frame is not None and frame.index != last_index:
-                last_index = frame.index
-                self.image.image = cv2.cvtColor(self.compose(frame.image), cv2.COLOR_BGR2RGB)
-                self.frames_sent += 1
+            if frame is not None:
+                key = self.overlay_key()
+                if key != last_key or last_image is None or not np.array_equal(frame.image, last_image):
+                    try:
+                        self.image.image = cv2.cvtColor(self.compose(frame.image), cv2.COLOR_BGR2RGB)
+                        self.frames_sent += 1
+                        last_image, last_key = frame.image, key
+                    except Exception:  # one bad frame must not end the live view
+                        log.exception("could not draw a frame")
             time.sleep(max(0.0, 1.0 / self.fps - (time.monotonic() - began)))
 
     def stop(self) -> None:

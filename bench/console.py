@@ -1,0 +1,176 @@
+"""Console speed in real headless Chromium: frames per second delivered to one and to three
+browsers at 720², and click-to-callback latency (page click → server callback entry).
+
+Frames are counted in each browser as the image messages its websocket receives. Two sources:
+- "recorded 30 fps camera": 60 frames of the simulated cloth being pushed, played back at 30 fps
+  by the folder camera — the console's own capacity, as with a real 30 fps camera;
+- "live sim": the MuJoCo world rendering while the simulated robot keeps pushing, on the same two
+  cores as physics and Chromium (viser sends nothing for a frame identical to the last, so a still
+  scene would measure the absence of change, not the stream).
+Targets (issue "console"): ≥ 20 fps to one browser (the camera gives 30), click < 150 ms median.
+
+    python bench/console.py [--seconds 6] [--clicks 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+if not __package__:  # run as a script: keep bench/ from shadowing the project's packages
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+import robot  # noqa: F401  (first: picks MUJOCO_GL before mujoco loads)
+
+import cv2
+import numpy as np
+from playwright.sync_api import sync_playwright
+
+from app.backends import Backend, sim_backend
+from app.console import Console
+from app.engine import StopRule, TrialConfig, TrialEngine
+from robot.protocols import TargetRefused
+from robot.folder_camera import FolderCamera
+from robot.live import LiveCamera
+from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
+
+IMAGE_MESSAGE_BYTES = 5_000  # a 720² JPEG is 20–60 kB; GUI and state messages are far smaller
+
+
+def open_pages(browser, console: Console, count: int):
+    pages, counters = [], []
+    for _ in range(count):
+        before = set(console.server.get_clients())
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        counter = {"frames": 0}
+
+        def on_socket(socket, counter=counter):
+            socket.on("framereceived", lambda payload, counter=counter: counter.__setitem__(
+                "frames", counter["frames"] + (len(payload) > IMAGE_MESSAGE_BYTES)))
+
+        page.on("websocket", on_socket)
+        page.goto(f"http://127.0.0.1:{console.server.get_port()}")
+        new = wait_for(lambda: sorted(set(console.server.get_clients()) - before), what="client")
+        page.locator("canvas").first.wait_for()
+        pages.append((page, console.server.get_clients()[new[0]]))
+        counters.append(counter)
+    return pages, counters
+
+
+def measure_fps(pages, counters, seconds: float) -> list[float]:
+    for page, _ in pages:
+        page.wait_for_timeout(1500)
+    start = [c["frames"] for c in counters]
+    began = time.monotonic()
+    while time.monotonic() - began < seconds:
+        for page, _ in pages:
+            page.wait_for_timeout(50)  # let Playwright dispatch websocket events
+    elapsed = time.monotonic() - began
+    return [(c["frames"] - s) / elapsed for c, s in zip(counters, start)]
+
+
+def keep_pushing(backend, moving: threading.Event) -> None:
+    """Random pushes on the cloth, one after another, so every camera frame differs."""
+    world, rng = backend.tasks.world, np.random.default_rng(0)
+    while moving.is_set():
+        point = world.cloth_vertices()[rng.integers(world.config.grid ** 2)].copy()
+        point[2] = backend.table.finger_center_z
+        angle = rng.uniform(0, 2 * np.pi)
+        try:
+            backend.robot.push(point, np.array([np.cos(angle), np.sin(angle)]), 0.08)
+        except TargetRefused:
+            continue
+
+
+def record_frames(folder: Path, count: int) -> None:
+    """Frames of the simulated cloth while a push runs: every one differs from the last."""
+    backend = sim_backend()
+    backend.tasks.load("easy", 0)
+    moving = threading.Event()
+    moving.set()
+    pusher = threading.Thread(target=keep_pushing, args=(backend, moving), daemon=True)
+    pusher.start()
+    for i in range(count):
+        cv2.imwrite(str(folder / f"{i:04d}.png"), backend.camera.read().image)
+        time.sleep(0.03)
+    moving.clear()
+    pusher.join()
+    backend.close()
+
+
+def measure(backend: Backend, sessions: Path, seconds: float, clicks: int, moving_world: bool):
+    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
+                         TrialConfig(stop=StopRule(max_steps=10_000)), sessions, backend.tasks)
+    if backend.tasks is None:
+        engine.capture_reference()  # a recorded camera: its first frame stands in for the flat cloth
+    engine.start_trial("human", "easy" if backend.tasks else None, 0 if backend.tasks else None)
+    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="human")
+    moving = threading.Event()
+    moving.set()
+    pusher = threading.Thread(target=keep_pushing, args=(backend, moving), daemon=True)
+    latencies: list[float] = []
+    try:
+        with sync_playwright() as playwright:
+            browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+            pages, counters = open_pages(browser, console, 3)
+            if moving_world:
+                pusher.start()
+            three = measure_fps(pages, counters, seconds)
+            for page, _ in pages[1:]:
+                page.close()
+            one = measure_fps(pages[:1], counters[:1], seconds)
+            moving.clear()
+            if moving_world:
+                pusher.join()
+            page, client = pages[0]
+            page.get_by_role("button", name="Take control").click()
+            wait_for(lambda: console.state.controller == client.client_id, what="control")
+            point = engine.last.result.operation_point
+            x, y = pixel_to_page(page, client, point, console.width, console.height, console.render_w, console.render_h)
+            for _ in range(clicks):
+                with console.lock:
+                    console.state.clicks.clear()
+                seen = len(console.click_log)
+                clicked = time.perf_counter()
+                page.mouse.click(x, y)
+                wait_for(lambda: len(console.click_log) > seen, what="click callback")
+                latencies.append(console.click_log[-1][0] - clicked)
+                page.wait_for_timeout(120)
+            browser.close()
+    finally:
+        console.stop()
+        engine.close()
+        backend.close()
+    return one[0], three, latencies
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=6.0)
+    parser.add_argument("--clicks", type=int, default=20)
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as temporary:
+        frames = Path(temporary) / "frames"
+        frames.mkdir()
+        record_frames(frames, 60)
+        sim = sim_backend()
+        recorded = Backend("recorded", LiveCamera(FolderCamera(frames, fps=30)), sim.robot, sim.table)
+        rows.append(("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False)))
+        live = sim_backend()
+        live.camera = LiveCamera(live.camera)
+        rows.append(("live sim (physics + render)", *measure(live, Path(temporary), args.seconds, args.clicks, True)))
+    print("720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), 2 cores")
+    for name, one, three, latencies in rows:
+        print(f"{name:28s} fps to one browser {one:5.1f} (target >= 20) | to three: "
+              f"{', '.join(f'{f:4.1f}' for f in three)} | click -> callback median "
+              f"{statistics.median(latencies) * 1e3:5.1f} ms, max {max(latencies) * 1e3:5.1f} ms (target < 150)")
+
+
+if __name__ == "__main__":
+    main()
