@@ -13,6 +13,8 @@ from robot.live import LiveCamera
 
 from .browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
 
+IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
+
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
@@ -41,12 +43,17 @@ def browser():
 def open_page(browser, console):
     before = set(console.server.get_clients())
     page = browser.new_page(viewport={"width": 1280, "height": 800})
+    images = []
+    page.on("websocket", lambda socket: socket.on(
+        "framereceived", lambda payload: images.append(len(payload)) if len(payload) > IMAGE_BYTES else None))
     page.goto(f"http://127.0.0.1:{console.server.get_port()}")
     new = wait_for(lambda: sorted(set(console.server.get_clients()) - before), what="a new client")
     client = console.server.get_clients()[new[0]]
     page.locator("canvas").first.wait_for()
-    sent = console.frames_sent
-    wait_for(lambda: console.frames_sent > sent + 3, what="frames streamed")
+    deadline = page.evaluate("Date.now()") + 20_000
+    while not images and page.evaluate("Date.now()") < deadline:
+        page.wait_for_timeout(100)  # Playwright dispatches websocket events while waiting
+    assert images, "no camera frame reached the browser"
     page.wait_for_timeout(1500)  # the image texture is decoded and on screen
     return page, client
 
