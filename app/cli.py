@@ -95,6 +95,47 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .evaluate import parse_seeds, run_bench
+    from .policies import available_policies
+
+    policies, tasks = args.policies.split(","), args.tasks.split(",")
+    unknown = [p for p in policies if p not in available_policies()] + [t for t in tasks if t not in ("easy", "hard")]
+    if unknown:
+        raise ActionError(f"unknown policies/tasks {unknown}; policies: {', '.join(available_policies())}; tasks: easy,hard")
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as error:
+        raise ActionError(str(error)) from None
+    out = Path(args.out)
+    results = run_bench(policies, tasks, seeds, out, args.max_steps, args.workers, Path(args.sessions))
+    print((out / "results.md").read_text(), end="")
+    print(json.dumps({"results": str(out / "results.csv"), "table": str(out / "results.md"),
+                      "plot": str(out / "coverage.png"), "trials": len(results)}))
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    import time
+
+    from .replay import ReplayViewer, export_html
+
+    folders = [Path(folder) for folder in args.sessions]
+    if args.export:
+        print(export_html(folders, Path(args.export)))
+        return 0
+    viewer = ReplayViewer(folders, args.host, args.port)
+    print(f"replay on http://{args.host}:{viewer.server.get_port()}; Ctrl-C to stop", file=sys.stderr, flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.stop()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mword", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -130,6 +171,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
     p.set_defaults(handler=cmd_serve)
+
+    p = commands.add_parser("bench", help="policies × tasks × seeds headless; Table I, CSV and coverage plot")
+    p.add_argument("--policies", default="mword,random", help="comma-separated (default mword,random)")
+    p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
+    p.add_argument("--seeds", default="0-9", help="range 0-9 or list 0,3,5")
+    p.add_argument("--max-steps", type=int, default=8)
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: cores)")
+    p.add_argument("--out", default="out/bench", metavar="DIR")
+    p.add_argument("--sessions", default="sessions", metavar="DIR", help="where to look for human sessions to join")
+    p.set_defaults(handler=cmd_bench)
+
+    p = commands.add_parser("replay", help="scrub through saved sessions side by side, or export them to HTML")
+    p.add_argument("sessions", nargs="+", metavar="SESSION", help="session folder(s)")
+    p.add_argument("--export", metavar="OUT.html", help="write one self-contained HTML file instead of serving")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8081)
+    p.set_defaults(handler=cmd_replay)
     return parser
 
 
