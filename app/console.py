@@ -29,6 +29,7 @@ from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 from .actions import ActionError, PixelAction
 from .backends import Backend
 from .engine import EngineBusy, TrialEngine
+from .pairing import TrialPair
 from .policies import HUMAN, available_policies, make_policy
 
 log = logging.getLogger("mword.console")
@@ -93,8 +94,10 @@ class Console:
         self.frames_sent = 0
         self.click_log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
         self._layer_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        self.pair: TrialPair | None = None
         self._build_scene()
         self._build_gui(task, seed)
+        self._update_proposal()
         self._running = True
         self._frame_thread = threading.Thread(target=self._frame_loop, name="console-frames", daemon=True)
         self._frame_thread.start()
@@ -157,6 +160,13 @@ class Console:
             self.auto.on_update(self._guarded(self._set_auto, revert=lambda: setattr(self.auto, "value", self.state.auto_run)))
             self.clear_estop = gui.add_button("Release e-stop")
             self.clear_estop.on_click(self._guarded(self._release_estop))
+        with gui.add_folder("Side by side"):
+            orders = [f"{HUMAN} → {name}" for name in self.policies] + [f"{name} → {HUMAN}" for name in self.policies]
+            self.pair_order = gui.add_dropdown("Order", orders, initial_value=f"{HUMAN} → mword")
+            self.pair_button = gui.add_button("Start pair / next arm")
+            self.pair_button.on_click(self._guarded(self._pair_next))
+            self.pair_table = gui.add_markdown("_Two arms on the same task and seed, each from the same initial "
+                                               "state. Each arm ends at the stop rule or when you press the button._")
         with gui.add_folder("Overlay"):
             self.layer_boxes = {
                 name: gui.add_checkbox(label, True)
@@ -164,8 +174,10 @@ class Console:
                                     ("center_block", "Centre block"), ("action", "Proposal / plan")]
             }
         self.plot = gui.add_uplot(
-            (np.zeros(1), np.zeros(1)),
-            (viser.uplot.Series(label="step"), viser.uplot.Series(label="relative coverage", stroke="blue", width=2)),
+            (np.zeros(1), np.zeros(1), np.full(1, np.nan), np.full(1, np.nan)),
+            (viser.uplot.Series(label="step"), viser.uplot.Series(label="this trial", stroke="blue", width=2),
+             viser.uplot.Series(label="pair arm 1", stroke="orange", width=2, dash=(6.0, 4.0)),
+             viser.uplot.Series(label="pair arm 2", stroke="green", width=2, dash=(6.0, 4.0))),
             title="Relative coverage per step", aspect=1.6,
             scales={"x": viser.uplot.Scale(auto=False, range=(0, 8)), "y": viser.uplot.Scale(auto=False, range=(0, 1.05))},
         )
@@ -366,9 +378,7 @@ class Console:
                          + (f" · **rC:** {relative:.3f}" if relative else ""))
             if trial.stop_reason:
                 lines.append(f"**Stopped:** {trial.stop_reason}")
-            steps = np.arange(len(trial.coverages), dtype=float)
-            relatives = np.array([self.engine.relative(c) or 0.0 for c in trial.coverages])
-            self.plot.data = (steps, relatives)
+            self.plot.data = self._plot_series([self.engine.relative(c) or 0.0 for c in trial.coverages])
         lines.append(f"_{self.state.message}_")
         self.status.content = "  \n".join(lines)
 
@@ -389,6 +399,40 @@ class Console:
             clicks, proposal = self.state.clicks, self.state.proposal
             return (id(self.engine.last), tuple(box.value for box in self.layer_boxes.values()), self.state.mode,
                     clicks.pending, clicks.planned, proposal, self.engine.busy)
+
+    def _plot_series(self, current: list[float]) -> tuple[np.ndarray, ...]:
+        arms = [arm.relative for arm in (self.pair.arms if self.pair else [])][:2]
+        length = max([len(current), *[len(a) for a in arms]])
+
+        def padded(values: list[float]) -> np.ndarray:
+            return np.array(values + [np.nan] * (length - len(values)), float)
+
+        return (np.arange(length, dtype=float), padded(current), *[padded(a) for a in arms],
+                *[np.full(length, np.nan)] * (2 - len(arms)))
+
+    def _pair_next(self, event: Any) -> None:
+        if self.pair is None or self.pair.done:
+            first, second = (part.strip() for part in self.pair_order.value.split("→"))
+            tasks = self.engine.tasks is not None
+            self.pair = TrialPair(self.engine, self.task.value if tasks else None,
+                                  int(self.seed.value) if tasks else None, (first, second))
+
+        def advance() -> None:
+            pair = self.pair
+            actor = pair.next_arm()
+            if actor is not None:
+                with self.lock:
+                    self.state.mode = actor
+                    self.state.clicks.clear()
+                self.mode.value = actor
+                self._update_proposal()
+                self._report(f"pair arm {len(pair.arms) + 1}: {actor} on the same initial state")
+            else:
+                self._report("pair finished: both arms shown in the table and the plot")
+            if pair.arms:
+                self.pair_table.content = pair.table_markdown()
+
+        self._submit(advance, event.client)
 
     def compose(self, image: np.ndarray) -> np.ndarray:
         """The frame with the toggled mWORD layers, the pending click and the planned arrow.

@@ -121,3 +121,25 @@ def test_partial_and_corrupt_sessions(engine, tmp_path):
         load_session(trial.folder)
     with pytest.raises(SessionError, match="not a session folder"):
         load_session(tmp_path / "elsewhere")
+
+
+def test_a_pair_starts_both_arms_from_the_identical_state(engine):
+    from app.pairing import TrialPair
+
+    pair = TrialPair(engine, "easy", 2, ("mword", "human"))
+    assert pair.next_arm() == "mword"
+    first_folder = engine.trial.folder
+    engine.execute(engine.propose(make_policy("mword", engine.config.mword)))
+    assert pair.next_arm() == "human"
+    second_folder = engine.trial.folder
+    assert second_folder != first_folder
+    first, second = load_session(first_folder), load_session(second_folder)
+    assert first.steps[0]["coverage"] == second.steps[0]["coverage"]
+    assert first.frame_path(first.steps[0]).read_bytes() == second.frame_path(second.steps[0]).read_bytes()
+    result = engine.execute(PixelAction.from_clicks((360, 360), (420, 360), engine.config.stretch_px))
+    assert result["policy"] == "human"
+    assert pair.next_arm() is None and pair.done
+    assert [arm.actor for arm in pair.arms] == ["mword", "human"]
+    assert [arm.steps for arm in pair.arms] == [1, 1]
+    table = pair.table_markdown()
+    assert "| 1 | mword | 1 |" in table and "| 2 | human | 1 |" in table

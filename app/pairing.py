@@ -1,0 +1,68 @@
+"""Side-by-side trials: two arms (say human, then mWORD) on one task and seed, each starting from
+the identical initial state, then compared.
+
+In sim the identical state is the cached task state restored for each arm; on hardware the
+operator re-creates the cloth between arms, and the flat reference captured once serves both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .actions import ActionError
+from .engine import TrialEngine
+
+
+@dataclass
+class ArmResult:
+    actor: str
+    session: str
+    coverages: list[float]
+    relative: list[float]
+    stop_reason: str | None
+
+    @property
+    def steps(self) -> int:
+        return len(self.coverages) - 1
+
+
+@dataclass
+class TrialPair:
+    engine: TrialEngine
+    task: str | None
+    seed: int | None
+    actors: tuple[str, str]
+    arms: list[ArmResult] = field(default_factory=list)
+    running: int | None = None
+
+    def _collect(self) -> None:
+        trial = self.engine.trial
+        if self.running is None or trial is None:
+            return
+        self.arms.append(ArmResult(
+            actor=self.actors[self.running], session=str(trial.folder), coverages=list(trial.coverages),
+            relative=[self.engine.relative(c) or 0.0 for c in trial.coverages], stop_reason=trial.stop_reason))
+        self.running = None
+
+    def next_arm(self) -> str | None:
+        """End the running arm (if any) and start the next one; None when both are done."""
+        self._collect()
+        index = len(self.arms)
+        if index >= len(self.actors):
+            return None
+        self.engine.start_trial(self.actors[index], self.task, self.seed)
+        self.running = index
+        return self.actors[index]
+
+    @property
+    def done(self) -> bool:
+        return len(self.arms) == len(self.actors)
+
+    def table_markdown(self) -> str:
+        if not self.arms:
+            raise ActionError("no arm has finished yet")
+        rows = ["| arm | actor | steps | initial | final | rC |", "|---|---|---|---|---|---|"]
+        for number, arm in enumerate(self.arms, start=1):
+            rows.append(f"| {number} | {arm.actor} | {arm.steps} | {arm.coverages[0]:.4f} | {arm.coverages[-1]:.4f} | "
+                        f"{arm.relative[-1]:.3f} |")
+        return "\n".join(rows)
