@@ -45,7 +45,8 @@ def sim_backend() -> Backend:
 
 
 def choose_backend(
-    robot: str = "sim", camera: str = "sim", robot_host: str | None = None, notice=print
+    robot: str = "sim", camera: str = "sim", robot_host: str | None = None, notice=print,
+    robot_config: str | None = None, calibration: str | None = None,
 ) -> Backend:
     """The requested hardware, or the simulated world with one line saying why."""
     if robot == "sim" and camera == "sim":
@@ -53,7 +54,7 @@ def choose_backend(
     try:
         from .hardware import hardware_backend
 
-        return hardware_backend(robot, camera, robot_host)
+        return hardware_backend(robot, camera, robot_host, robot_config, calibration)
     except DeviceUnavailable as error:
         notice(f"mword: {error} — falling back to the simulated world")
         return sim_backend()

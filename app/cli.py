@@ -15,10 +15,12 @@ from perception.segmentation import parse_hsv
 from .actions import ActionError
 from .imageio import ImageFileError, read_image, write_image
 from .session import SessionError
+from robot.calibration import CalibrationError
 from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 
 USER_ERRORS: tuple[type[Exception], ...] = (
-    PerceptionError, ImageFileError, ActionError, SessionError, DeviceUnavailable, TargetRefused, RobotFault, OSError,
+    PerceptionError, ImageFileError, ActionError, SessionError, DeviceUnavailable, TargetRefused, RobotFault,
+    CalibrationError, OSError,
 )
 
 
@@ -73,7 +75,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from .console import Console
     from .engine import TrialEngine
 
-    backend = choose_backend(args.backend, args.camera, args.robot_host, notice=lambda line: print(line, file=sys.stderr))
+    backend = choose_backend(args.backend, args.camera, args.robot_host, lambda line: print(line, file=sys.stderr),
+                             args.robot_config, args.calibration)
     backend.camera = LiveCamera(backend.camera)
     engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=Path(args.sessions),
                          tasks=backend.tasks)
@@ -136,6 +139,34 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from robot.calibration import Chessboard
+
+    from .calibrate import calibrate_folder, capture_views, report
+
+    board = Chessboard.parse(args.board, args.square)
+    folder = Path(args.from_dir) if args.from_dir else Path(args.save_views)
+    if not args.from_dir:
+        from robot.franka import FrankaConfig, FrankaRobot
+        from robot.realsense import RealSenseCamera
+
+        config = FrankaConfig.load(args.robot_config) if args.robot_config else FrankaConfig()
+        if args.robot_host:
+            config = FrankaConfig(**{**config.to_dict(), "hostname": args.robot_host})
+        camera = RealSenseCamera(depth=False)
+        arm = FrankaRobot(config)
+        try:
+            arm.home()
+            capture_views(arm, camera, folder, args.views, args.tilt)
+        finally:
+            camera.close()
+            arm.close()
+    intrinsics, result = calibrate_folder(folder, board, args.method, Path(args.out))
+    print(report(result, intrinsics))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mword", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -165,6 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="sim", choices=["sim", "franka"])
     p.add_argument("--camera", default="sim", metavar="sim|realsense|PATH", help="camera, or a folder/recording to play")
     p.add_argument("--robot-host", default=None, metavar="HOST", help="Franka FCI hostname (with --backend franka)")
+    p.add_argument("--robot-config", default=None, metavar="FILE", help="Franka config JSON (workspace, speeds, ...)")
+    p.add_argument("--calibration", default=None, metavar="FILE", help="hand-eye calibration from mword calibrate")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8080)
     p.add_argument("--task", default="easy", choices=["easy", "hard"])
@@ -188,6 +221,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8081)
     p.set_defaults(handler=cmd_replay)
+
+    from robot.calibration import METHODS
+
+    p = commands.add_parser("calibrate", help="eye-in-hand hand-eye calibration with a chessboard")
+    p.add_argument("--from", dest="from_dir", metavar="DIR", help="saved views: images + poses.json (no robot needed)")
+    p.add_argument("--robot-host", default=None, metavar="HOST", help="capture with the Franka at HOST")
+    p.add_argument("--robot-config", default=None, metavar="FILE")
+    p.add_argument("--views", type=int, default=12, help="poses to capture (default 12)")
+    p.add_argument("--tilt", type=float, default=20.0, help="tilt between views in degrees (default 20)")
+    p.add_argument("--save-views", default="out/calibration-views", metavar="DIR", help="where captured views go")
+    p.add_argument("--board", default="9x6", help="inner corners COLUMNSxROWS (default 9x6)")
+    p.add_argument("--square", type=float, default=0.025, help="square size in metres (default 0.025)")
+    p.add_argument("--method", default="park", choices=sorted(METHODS))
+    p.add_argument("--out", default="static/calibration.json", metavar="FILE")
+    p.set_defaults(handler=cmd_calibrate)
     return parser
 
 

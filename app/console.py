@@ -158,7 +158,7 @@ class Console:
             self.cancel.on_click(self._guarded(self._cancel))
             self.auto = gui.add_checkbox("Auto-run policy", False)
             self.auto.on_update(self._guarded(self._set_auto, revert=lambda: setattr(self.auto, "value", self.state.auto_run)))
-            self.clear_estop = gui.add_button("Release e-stop")
+            self.clear_estop = gui.add_button("Release e-stop / recover")
             self.clear_estop.on_click(self._guarded(self._release_estop))
         with gui.add_folder("Side by side"):
             orders = [f"{HUMAN} → {name}" for name in self.policies] + [f"{name} → {HUMAN}" for name in self.policies]
