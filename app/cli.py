@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -66,9 +67,20 @@ def cmd_trial(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_serve(args: argparse.Namespace) -> int:
-    import time
+def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
+    """Keep a server thread alive until Ctrl-C, then close everything in order."""
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for close in closers:
+            close()
+    return 0
 
+
+def cmd_serve(args: argparse.Namespace) -> int:
     from robot.live import LiveCamera
 
     from .backends import choose_backend
@@ -86,16 +98,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     console = Console(backend, engine, args.host, args.port, args.task, args.seed)
     print(f"mword console on http://{args.host}:{console.server.get_port()} ({backend.name}); Ctrl-C to stop",
           file=sys.stderr, flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        console.stop()
-        engine.close()
-        backend.close()
-    return 0
+    return _serve_until_interrupted(console.stop, engine.close, backend.close)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -119,8 +122,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    import time
-
     from .replay import ReplayViewer, export_html
 
     folders = [Path(folder) for folder in args.sessions]
@@ -129,14 +130,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return 0
     viewer = ReplayViewer(folders, args.host, args.port)
     print(f"replay on http://{args.host}:{viewer.server.get_port()}; Ctrl-C to stop", file=sys.stderr, flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        viewer.stop()
-    return 0
+    return _serve_until_interrupted(viewer.stop)
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:

@@ -9,6 +9,7 @@ Long actions run on one worker thread so the page (and the e-stop) stays respons
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -28,7 +29,7 @@ from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 
 from .actions import ActionError, PixelAction
 from .backends import Backend
-from .engine import EngineBusy, TrialEngine
+from .engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from .pairing import TrialPair
 from .policies import HUMAN, available_policies, make_policy
 
@@ -148,6 +149,12 @@ class Console:
             self.mode.on_update(self._guarded(self._set_mode, revert=lambda: setattr(self.mode, "value", self.state.mode)))
             self.task = gui.add_dropdown("Task", ["easy", "hard"], initial_value=task, visible=self.engine.tasks is not None)
             self.seed = gui.add_number("Seed", seed, min=0, step=1, visible=self.engine.tasks is not None)
+            config = self.engine.config
+            self.stretch = gui.add_number("Stretch (px)", config.stretch_px, min=10.0, max=400.0, step=5.0,
+                                          hint="Fixed push distance shared by the human and mWORD")
+            self.max_steps = gui.add_number("Max steps", config.stop.max_steps, min=1, max=50, step=1)
+            self.target_rc = gui.add_number("Stop at rC >", config.stop.target_relative_coverage, min=0.5, max=1.0,
+                                            step=0.005)
             self.capture = gui.add_button("Capture flat reference", visible=self.engine.tasks is None)
             self.capture.on_click(self._guarded(self._capture_reference))
             self.start = gui.add_button("Start trial (reset / crumple)")
@@ -258,8 +265,18 @@ class Console:
     def _capture_reference(self, event: Any) -> None:
         self._submit(lambda: self._report(f"flat reference coverage {self.engine.capture_reference():.4f}"), event.client)
 
+    def _trial_config(self) -> TrialConfig:
+        """The panel's stretch distance and stop rule; read at trial start so a trial keeps one."""
+        mword = self.engine.config.mword
+        stretch = dataclasses.replace(mword.stretch, fixed_px=float(self.stretch.value))
+        return TrialConfig(mword=dataclasses.replace(mword, stretch=stretch),
+                           stop=StopRule(float(self.target_rc.value), int(self.max_steps.value)))
+
     def _start_trial(self, event: Any) -> None:
         mode, task, seed = self.state.mode, self.task.value, int(self.seed.value)
+        if self.engine.busy:
+            raise EngineBusy("the robot is moving: wait for the current step to finish")
+        self.engine.config = self._trial_config()
 
         def start() -> None:
             self.engine.start_trial(mode, task if self.engine.tasks else None, seed if self.engine.tasks else None)
@@ -411,6 +428,9 @@ class Console:
                 *[np.full(length, np.nan)] * (2 - len(arms)))
 
     def _pair_next(self, event: Any) -> None:
+        if self.engine.busy:
+            raise EngineBusy("the robot is moving: wait for the current step to finish")
+        self.engine.config = self._trial_config()
         if self.pair is None or self.pair.done:
             first, second = (part.strip() for part in self.pair_order.value.split("→"))
             tasks = self.engine.tasks is not None

@@ -13,3 +13,16 @@ def sim_cache(tmp_path_factory):
     path = tmp_path_factory.mktemp("sim-cache")
     os.environ["MWORD_CACHE"] = str(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One real headless Chromium (Debian's) for the browser tests, driven by Playwright."""
+    from playwright.sync_api import sync_playwright
+
+    from .browser import CHROMIUM, FLAGS
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield browser
+        browser.close()

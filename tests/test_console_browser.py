@@ -4,14 +4,13 @@ import json
 
 import numpy as np
 import pytest
-from playwright.sync_api import sync_playwright
 
 from app.backends import sim_backend
 from app.console import Console
 from app.engine import TrialEngine
 from robot.live import LiveCamera
 
-from .browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
+from .browser import pixel_to_page, wait_for
 
 IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
 
@@ -30,14 +29,6 @@ def console(tmp_path_factory):
     console.stop()
     engine.close()
     backend.close()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 def open_page(browser, console):

@@ -3,7 +3,6 @@
 import cv2
 import numpy as np
 import pytest
-from playwright.sync_api import sync_playwright
 
 from app.backends import sim_backend
 from app.engine import StopRule, TrialConfig, TrialEngine
@@ -11,7 +10,7 @@ from app.policies import make_policy
 from app.replay import ReplayViewer, export_html, render_step
 from app.session import load_session
 
-from .browser import CHROMIUM, FLAGS, wait_for
+from .browser import wait_for
 
 
 @pytest.fixture(scope="module")
@@ -39,14 +38,6 @@ def screenshot(page) -> np.ndarray:
 def cloth_fraction(image: np.ndarray) -> float:
     blue, green, red = image[..., 0].astype(int), image[..., 1].astype(int), image[..., 2].astype(int)
     return float(np.mean((blue > 120) & (blue > red + 60) & (blue > green + 30)))
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 def test_each_step_shows_its_frame_and_the_action_taken_from_it(sessions):
