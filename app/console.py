@@ -152,7 +152,8 @@ class Console:
             config = self.engine.config
             self.stretch = gui.add_number("Stretch (px)", config.stretch_px, min=10.0, max=400.0, step=5.0,
                                           hint="Fixed push distance shared by the human and mWORD")
-            self.max_steps = gui.add_number("Max steps", config.stop.max_steps, min=1, max=50, step=1)
+            self.max_steps = gui.add_number("Max steps", config.stop.max_steps, min=1,
+                                            max=max(50, config.stop.max_steps), step=1)
             self.target_rc = gui.add_number("Stop at rC >", config.stop.target_relative_coverage, min=0.5, max=1.0,
                                             step=0.005)
             self.capture = gui.add_button("Capture flat reference", visible=self.engine.tasks is None)

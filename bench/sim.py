@@ -61,7 +61,10 @@ def main() -> None:
     print(f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}")
 
     camera.read()
-    renders = [timed(camera.read) for _ in range(30)]
+    renders = []
+    for _ in range(30):  # the camera re-renders only after a change, so advance one step first
+        world.simulate(config.timestep)
+        renders.append(timed(camera.read))
     print(f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 30 ms")
 
     walls, sims = [], []

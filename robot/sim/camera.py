@@ -29,6 +29,8 @@ class SimCamera:
         self._renderer: mujoco.Renderer | None = None
         self._owner: int | None = None
         self._index = 0
+        self._last: Frame | None = None
+        self._last_version = -1
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -52,20 +54,29 @@ class SimCamera:
         return self._renderer
 
     def read(self) -> Frame:
+        """A render of the current state; while nothing moved the last render is returned again
+        (same index), which keeps an idle console from spending half a core on identical frames."""
         renderer = self._ensure_renderer()
+        self.world.reader_waiting.set()
         with self.world.lock:
+            self.world.reader_waiting.clear()
+            version = self.world.version
+            if self._last is not None and self._last_version == version:
+                return self._last
             renderer.update_scene(self.world.data, camera="top")
             sim_time = float(self.world.data.time)
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         rgb = renderer.render()
         self._index += 1
-        return Frame(
+        self._last_version = version
+        self._last = Frame(
             image=np.ascontiguousarray(rgb[..., ::-1]),
             intrinsics=self._intrinsics,
             base_T_cam=self.base_T_cam,
             timestamp=sim_time if sim_time else time.time(),
             index=self._index,
         )
+        return self._last
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -9,6 +9,7 @@ time); everything that touches the cloth is simulated.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 import mujoco
@@ -35,6 +36,8 @@ class SimWorld:
         self._grasp_mocaps = [self.model.body(f"grasp_{i}").mocapid[0] for i in range(4)]
         self._grasp_eqs = [self.model.equality(f"grasp_{i}").id for i in range(4)]
         self.stop_requested = threading.Event()
+        self.version = 0  # bumped by every change of the physics state: lets the camera skip re-renders
+        self.reader_waiting = threading.Event()  # set by a renderer blocked on `lock` (see simulate)
         self.reset_flat()
 
     # --- state ---------------------------------------------------------------------------
@@ -55,6 +58,7 @@ class SimWorld:
         with self.lock:
             mujoco.mj_setState(self.model, self.data, np.asarray(state, float), STATE_SPEC)
             mujoco.mj_forward(self.model, self.data)
+            self.version += 1
 
     def cloth_vertices(self) -> np.ndarray:
         with self.lock:
@@ -84,8 +88,12 @@ class SimWorld:
                 if on_step is not None:
                     on_step(i)
                 mujoco.mj_step(self.model, self.data)
+                self.version += 1
+            if self.reader_waiting.is_set():  # locks are not fair: hand the lock to a waiting renderer
+                time.sleep(0.0002)
         with self.lock:
             mujoco.mj_forward(self.model, self.data)
+            self.version += 1
 
     def teleport_finger(self, position: tuple[float, float, float] | np.ndarray) -> None:
         with self.lock:
@@ -94,6 +102,7 @@ class SimWorld:
             self.data.qvel[self._finger_dof : self._finger_dof + 3] = 0
             self.data.ctrl[:3] = position
             mujoco.mj_forward(self.model, self.data)
+            self.version += 1
 
     def clear_height(self) -> float:
         """Finger-centre height that clears the whole cloth."""
