@@ -37,41 +37,25 @@ class RealSenseCamera:
     def __init__(self, width: int = 1280, height: int = 720, fps: int = 30, depth: bool = True,
                  recording: str | Path | None = None, serial: str | None = None,
                  pose: Callable[[], np.ndarray] | None = None, timeout_s: float = 2.0) -> None:
-        import pyrealsense2 as rs
+        try:
+            import pyrealsense2 as rs
+        except ImportError as error:  # the wheel links libusb, which a bare machine may lack
+            raise DeviceUnavailable(f"pyrealsense2 cannot load ({error}); install libusb "
+                                    "(apt-get install libusb-1.0-0) or run .ci/setup") from error
 
         self._rs = rs
         self.pose = pose
         self.timeout_ms = int(timeout_s * 1000)
         context = rs.context()
-        config = rs.config()
+        self.pipeline = None
+        self.playback = None
+        self._sensors: list = []  # a recording's sensors, streamed without a pipeline
         if recording is not None:
-            path = Path(recording)
-            if not path.is_file() or path.suffix.lower() not in RECORDING_SUFFIXES:
-                raise DeviceUnavailable(f"{path}: not a RealSense recording ({', '.join(RECORDING_SUFFIXES)} file)")
-            config.enable_device_from_file(str(path), repeat_playback=False)
-            self.source = str(path)
+            streams, device = self._open_recording(context, Path(recording))
         else:
-            devices = context.query_devices()
-            if len(devices) == 0:
-                raise DeviceUnavailable("no RealSense camera is connected (query_devices() found none); plug the "
-                                        "D435 into a USB 3 port, or play a recording with --camera FILE.db3")
-            if serial is not None:
-                config.enable_device(serial)
-            config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
-            if depth:
-                config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
-            self.source = devices[0].get_info(rs.camera_info.name)
-        self.pipeline = rs.pipeline(context)
-        try:
-            profile = self.pipeline.start(config)
-        except RuntimeError as error:
-            raise DeviceUnavailable(f"the RealSense pipeline did not start ({error})") from error
-        device = profile.get_device()
-        self.playback = device.as_playback() if recording is not None else None
-        if self.playback is not None:
-            self.playback.set_real_time(False)  # deliver every recorded frame, in order
-        self._intrinsics = intrinsics_from_profile(profile.get_stream(rs.stream.color))
-        has_depth = any(s.stream_type() == rs.stream.depth for s in profile.get_streams())
+            streams, device = self._open_camera(context, width, height, fps, depth, serial)
+        self._intrinsics = intrinsics_from_profile(next(s for s in streams if s.stream_type() == rs.stream.color))
+        has_depth = any(s.stream_type() == rs.stream.depth for s in streams)
         self.depth_scale = device.first_depth_sensor().get_depth_scale() if has_depth else None
         self.align = rs.align(rs.stream.color) if has_depth else None
         self._condition = threading.Condition()
@@ -82,6 +66,52 @@ class RealSenseCamera:
         self._thread = threading.Thread(target=self._reader, name="realsense", daemon=True)
         self._thread.start()
 
+    def _open_camera(self, context, width: int, height: int, fps: int, depth: bool, serial: str | None):
+        rs = self._rs
+        devices = context.query_devices()
+        if len(devices) == 0:
+            raise DeviceUnavailable("no RealSense camera is connected (query_devices() found none); plug the "
+                                    "D435 into a USB 3 port, or play a recording with --camera FILE.db3")
+        config = rs.config()
+        if serial is not None:
+            config.enable_device(serial)
+        config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
+        if depth:
+            config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+        self.source = devices[0].get_info(rs.camera_info.name)
+        self.pipeline = rs.pipeline(context)
+        try:
+            profile = self.pipeline.start(config)
+        except RuntimeError as error:
+            raise DeviceUnavailable(f"the RealSense pipeline did not start ({error})") from error
+        self._wait_for_frames = self.pipeline.wait_for_frames
+        return list(profile.get_streams()), profile.get_device()
+
+    def _open_recording(self, context, path: Path):
+        """Plays through the device's own sensors into a syncer rather than a pipeline: a pipeline
+        starts playback in real time, and frames played before `set_real_time(False)` can take
+        effect are dropped (frame 0 was lost in 9 of 20 playbacks that way)."""
+        rs = self._rs
+        if not path.is_file() or path.suffix.lower() not in RECORDING_SUFFIXES:
+            raise DeviceUnavailable(f"{path}: not a RealSense recording ({', '.join(RECORDING_SUFFIXES)} file)")
+        try:
+            device = context.load_device(str(path))
+        except RuntimeError as error:
+            raise DeviceUnavailable(f"{path}: the recording cannot be read ({error})") from error
+        self.source = str(path)
+        self.playback = device.as_playback()
+        self.playback.set_real_time(False)  # deliver every recorded frame, in order, as fast as it is read
+        syncer = rs.syncer()
+        self._sensors = list(device.query_sensors())
+        streams = []
+        for sensor in self._sensors:
+            profiles = sensor.get_stream_profiles()
+            sensor.open(profiles)
+            sensor.start(syncer)
+            streams.extend(profiles)
+        self._wait_for_frames = syncer.wait_for_frames
+        return streams, device
+
     @property
     def intrinsics(self) -> CameraIntrinsics:
         return self._intrinsics
@@ -90,8 +120,11 @@ class RealSenseCamera:
         index = 0
         while self._running:
             try:
-                frames = self.pipeline.wait_for_frames(self.timeout_ms)
+                frames = self._wait_for_frames(self.timeout_ms)
             except RuntimeError as error:
+                if self._running and self.playback is not None and \
+                        self.playback.current_status() != self._rs.playback_status.stopped:
+                    continue  # a busy machine can take longer than the timeout to play the next frame
                 with self._condition:
                     self._ended = ("the recording has ended" if self.playback is not None
                                    else f"the camera stopped delivering frames ({error})")
@@ -134,6 +167,10 @@ class RealSenseCamera:
             self._condition.notify_all()
         self._thread.join(timeout=3)
         try:
-            self.pipeline.stop()
+            if self.pipeline is not None:
+                self.pipeline.stop()
+            for sensor in self._sensors:
+                sensor.stop()
+                sensor.close()
         except RuntimeError:
             pass

@@ -80,3 +80,9 @@ def test_a_file_that_is_not_a_recording_is_refused(tmp_path):
     (tmp_path / "notes.txt").write_text("x")
     with pytest.raises(DeviceUnavailable, match="not a RealSense recording"):
         RealSenseCamera(recording=tmp_path / "notes.txt")
+
+
+def test_a_library_that_cannot_load_is_reported_as_an_unavailable_device(monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "pyrealsense2", None)  # import now raises ImportError
+    with pytest.raises(DeviceUnavailable, match="libusb"):
+        RealSenseCamera()
