@@ -73,7 +73,7 @@ def build_xml(config: SimConfig) -> str:
   <option timestep="{config.timestep}" integrator="discrete" solver="CG" tolerance="1e-6" iterations="100" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="{config.image_size}" offheight="{config.image_size}"/>
-    <quality shadowsize="0"/>
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.15 0.15 0.15" diffuse="0.25 0.25 0.25" specular="0 0 0"/>
   </visual>
   <asset>
