@@ -1,7 +1,7 @@
 """The Franka Emika Panda as a `Robot`, through panda-py.
 
-One push: check every waypoint (workspace box, then IK with the tool pointing down), move above
-the start (`move_to_pose`), then press–drag–lift under a Cartesian impedance controller that
+One push: check every waypoint (workspace box, then IK with the tool pointing down at a yaw that
+reaches them all), move above the start (`move_to_pose`, at that yaw), then press–drag–lift under a Cartesian impedance controller that
 follows a planned `motion.CartesianTrajectory` whose contact segment runs `press_depth` below the
 cloth (the z stiffness × depth is the press force), and return to the observation pose. Every
 `move_to_*` that returns False is followed by `raise_error()`, control-loop errors surface from
@@ -9,7 +9,7 @@ cloth (the z stiffness × depth is the press force), and return to the observati
 The e-stop stops the controller and libfranka's running motion at once.
 
 Frames: positions are the finger-ball centre in the base frame; the flange sits `finger_length`
-above it (tool pointing down, quaternion xyzw [1, 0, 0, 0] — panda-py is scalar-last).
+above it (tool pointing down: quaternion xyzw [1, 0, 0, 0] at yaw 0 — panda-py is scalar-last).
 """
 
 from __future__ import annotations
@@ -27,8 +27,6 @@ import numpy as np
 from .geometry import quaternion_xyzw
 from .protocols import DeviceUnavailable, PushReport, RobotFault, TargetRefused
 from .workspace import PandaReach, Workspace, push_waypoints
-
-TOOL_DOWN_XYZW = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def _default_home() -> tuple[float, ...]:
@@ -92,6 +90,7 @@ class PushPlan:
 
     waypoints: np.ndarray  # finger-centre: above start, start, end, above end
     joint_solutions: list[np.ndarray]
+    orientation_xyzw: np.ndarray  # tool down at the yaw the reach check found
     approach_flange: np.ndarray
     contact_path: list[np.ndarray]  # flange positions: above start, pressed start, pressed end, above end
 
@@ -127,11 +126,11 @@ class FrankaRobot:
             raise TargetRefused("the e-stop is engaged: release it before sending a push")
         waypoints = push_waypoints(point, direction, distance, self.config.lift)
         self.config.workspace.check(waypoints, "push waypoint")
-        solutions = self.reach.check(waypoints, "push waypoint")
+        reach = self.reach.check(waypoints, "push waypoint")
         up = np.array([0.0, 0.0, self.config.finger_length])
         press = np.array([0.0, 0.0, self.config.press_depth])
         contact = [waypoints[0] + up, waypoints[1] + up - press, waypoints[2] + up - press, waypoints[3] + up]
-        return PushPlan(waypoints, solutions, waypoints[0] + up, contact)
+        return PushPlan(waypoints, reach.joint_solutions, quaternion_xyzw(reach.rotation), waypoints[0] + up, contact)
 
     def check_push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> None:
         self.plan_push(point, direction, distance)
@@ -161,11 +160,11 @@ class FrankaRobot:
         path: list[tuple[float, float, float]] = []
         try:
             self._state = "moving"
-            if not self.panda.move_to_pose([plan.approach_flange], [TOOL_DOWN_XYZW],
+            if not self.panda.move_to_pose([plan.approach_flange], [plan.orientation_xyzw],
                                            speed_factor=self.config.move_speed_factor):
                 raise self._fault("moving above the operation point")
             trajectory = motion.CartesianTrajectory(
-                plan.contact_path, [TOOL_DOWN_XYZW] * len(plan.contact_path),
+                plan.contact_path, [plan.orientation_xyzw] * len(plan.contact_path),
                 speed_factor=self.config.drag_speed_factor)
             controller = controllers.CartesianImpedance(impedance=self.config.impedance)
             self.panda.start_controller(controller)

@@ -9,7 +9,8 @@ import panda_py
 import pytest
 from panda_py import controllers
 
-from robot.franka import TOOL_DOWN_XYZW, FrankaConfig, FrankaRobot
+from robot.franka import FrankaConfig, FrankaRobot
+from robot.workspace import tool_down
 from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 
 
@@ -119,7 +120,7 @@ def test_push_command_sequence_on_a_recording_stand_in_for_panda():
                         "move_to_joint_position"]
     _, positions, orientations, speed = next(e for e in panda.log if e[0] == "move_to_pose")
     assert positions[0] == pytest.approx(POINT + [0, 0, CONFIG.lift + CONFIG.finger_length])
-    assert orientations[0] == pytest.approx(TOOL_DOWN_XYZW)  # scalar-last quaternion, tool down
+    assert orientations[0] == pytest.approx([1.0, 0.0, 0.0, 0.0])  # scalar-last quaternion, tool down, yaw 0
     assert speed == CONFIG.move_speed_factor
     controller = next(e[1] for e in panda.log if e[0] == "start_controller")
     assert isinstance(controller, controllers.CartesianImpedance)
@@ -141,6 +142,27 @@ def test_the_plan_uses_the_real_panda_kinematics():
         assert flange[:3, 2] == pytest.approx([0, 0, -1], abs=1e-6)  # tool z points down
     pressed = plan.contact_path[1][2] - (plan.waypoints[1][2] + CONFIG.finger_length)
     assert pressed == pytest.approx(-CONFIG.press_depth)
+
+
+def test_a_push_near_the_base_turns_the_wrist_instead_of_being_refused():
+    near_base = np.array([0.27, 0.05, POINT[2]])
+    along_y = np.array([0.0, 1.0])
+    fixed_yaw = FrankaRobot(CONFIG, panda_factory=RecordingPanda)
+    fixed_yaw.reach.yaws = (0.0,)
+    with pytest.raises(TargetRefused, match="out of the Panda's reach"):
+        fixed_yaw.plan_push(near_base, along_y, 0.05)
+    robot, panda = connect()
+    plan = robot.plan_push(near_base, along_y, 0.05)
+    rotation = panda_py.fk(plan.joint_solutions[0])[:3, :3]
+    assert rotation[:, 2] == pytest.approx([0, 0, -1], abs=1e-6)
+    assert np.degrees(np.arctan2(rotation[1, 0], rotation[0, 0])) == pytest.approx(45.0, abs=1e-3)
+    for q, waypoint in zip(plan.joint_solutions, plan.waypoints):
+        assert panda_py.fk(q)[:3, :3] == pytest.approx(rotation, abs=1e-6)  # one yaw for the whole push
+        assert panda_py.fk(q)[:3, 3] == pytest.approx(waypoint + [0, 0, CONFIG.finger_length], abs=1e-3)
+    robot.push(near_base, along_y, 0.05)
+    _, _, orientations, _ = next(e for e in panda.log if e[0] == "move_to_pose")
+    assert orientations[0] == pytest.approx(plan.orientation_xyzw)
+    assert plan.orientation_xyzw == pytest.approx([np.cos(np.pi / 8), np.sin(np.pi / 8), 0.0, 0.0])
 
 
 @pytest.mark.parametrize(
