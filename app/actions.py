@@ -56,9 +56,11 @@ class WorldAction:
     point: tuple[float, float, float]
     direction: tuple[float, float]
     distance: float
+    requested_distance: float | None = None  # set when the push was shortened to stay allowed
 
     def to_dict(self) -> dict[str, Any]:
-        return {"point": list(self.point), "direction": list(self.direction), "distance": self.distance}
+        return {"point": list(self.point), "direction": list(self.direction), "distance": self.distance,
+                "requested_distance": self.distance if self.requested_distance is None else self.requested_distance}
 
 
 def check_on_image(action: PixelAction, width: int, height: int) -> None:

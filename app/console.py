@@ -270,8 +270,8 @@ class Console:
         """The panel's stretch distance and stop rule; read at trial start so a trial keeps one."""
         mword = self.engine.config.mword
         stretch = dataclasses.replace(mword.stretch, fixed_px=float(self.stretch.value))
-        return TrialConfig(mword=dataclasses.replace(mword, stretch=stretch),
-                           stop=StopRule(float(self.target_rc.value), int(self.max_steps.value)))
+        return dataclasses.replace(self.engine.config, mword=dataclasses.replace(mword, stretch=stretch),
+                                   stop=StopRule(float(self.target_rc.value), int(self.max_steps.value)))
 
     def _start_trial(self, event: Any) -> None:
         mode, task, seed = self.state.mode, self.task.value, int(self.seed.value)
@@ -352,7 +352,10 @@ class Console:
         with self.lock:
             self.state.clicks.clear()
             self._update_proposal()
-        self._report(f"step {record['step']}: coverage {record['coverage']:.4f}")
+        metres = record["action"]["metres"]
+        shortened = (f" (push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm"
+                     " to stay in reach)" if metres["distance"] < metres["requested_distance"] else "")
+        self._report(f"step {record['step']}: coverage {record['coverage']:.4f}{shortened}")
 
     def _auto_run(self) -> None:
         policy = make_policy(self.state.mode, self.engine.config.mword)

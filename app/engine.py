@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -18,6 +19,7 @@ import numpy as np
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from robot.geometry import TableGeometry
 from robot.protocols import Camera, Frame, PushReport, Robot, RobotFault, TargetRefused
+from robot.workspace import longest_allowed_push
 
 from .actions import ActionError, PixelAction, WorldAction, to_world
 from .policies import Policy
@@ -47,6 +49,9 @@ class StopRule:
 class TrialConfig:
     mword: MwordConfig = MwordConfig()
     stop: StopRule = StopRule()
+    # A push the workspace or reach check refuses is shortened to the longest allowed one, down to
+    # this fraction of the stretch distance (1.0: never shorten).
+    min_push_fraction: float = 0.5
 
     @property
     def stretch_px(self) -> float:
@@ -167,7 +172,8 @@ class TrialEngine:
                 "policy": policy,
                 "task": task,
                 "seed": seed,
-                "config": {"mword": self.config.mword.to_dict(), "stop": vars(self.config.stop)},
+                "config": {"mword": self.config.mword.to_dict(), "stop": vars(self.config.stop),
+                           "min_push_fraction": self.config.min_push_fraction},
                 "reference_coverage": self.reference_coverage,
             })
             with self._state_lock:
@@ -231,7 +237,10 @@ class TrialEngine:
             observation = self.last or self.observe()
             world = to_world(action, observation.frame, self.table)
             point, direction = np.array(world.point), np.array(world.direction)
-            self.robot.check_push(point, direction, world.distance)
+            distance = longest_allowed_push(self.robot.check_push, point, direction, world.distance,
+                                            self.config.min_push_fraction)
+            if distance < world.distance:
+                world = dataclasses.replace(world, distance=distance, requested_distance=world.distance)
             started = now_iso()
             try:
                 report = self.robot.push(point, direction, world.distance)

@@ -10,6 +10,7 @@ yaw of the start pose the arm cannot reach the table nearer than x ≈ 0.3 m in 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -127,3 +128,34 @@ def push_waypoints(point: np.ndarray, direction: np.ndarray, distance: float, li
     end = point + horizontal / norm * distance
     up = np.array([0.0, 0.0, lift])
     return np.array([point + up, point, end, end + up])
+
+
+def longest_allowed_push(
+    check: Callable[[np.ndarray, np.ndarray, float], None], point: np.ndarray, direction: np.ndarray,
+    distance: float, min_fraction: float = 0.5, resolution: float = 0.002,
+) -> float:
+    """`distance` if `check` allows the push, else the longest one it allows (to `resolution` m)
+    if that is at least `min_fraction` of it; otherwise the first refusal is raised.
+
+    mWORD pushes outward from wrinkles near the cloth's edge, and a fixed stretch from there
+    often ends beyond the Panda's reach; a shorter push still stretches the wrinkle, where a
+    refusal would end the trial. Every distance returned has itself passed `check`.
+    """
+    try:
+        check(point, direction, distance)
+        return distance
+    except TargetRefused as refusal:
+        first_refusal = refusal
+    low, high = distance * min_fraction, distance
+    try:
+        check(point, direction, low)
+    except TargetRefused:
+        raise first_refusal from None
+    while high - low > resolution:
+        middle = (low + high) / 2
+        try:
+            check(point, direction, middle)
+            low = middle
+        except TargetRefused:
+            high = middle
+    return low

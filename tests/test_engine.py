@@ -1,5 +1,6 @@
 """The trial engine and sessions without a browser, on the simulated world."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,6 +11,7 @@ from app.backends import sim_backend
 from app.engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from app.policies import available_policies, make_policy
 from app.session import FORMAT_VERSION, SessionError, load_session
+from robot.geometry import project_points
 from robot.protocols import TargetRefused
 
 
@@ -90,6 +92,25 @@ def test_bad_actions_are_refused_and_nothing_is_logged(engine):
     assert np.array_equal(world.get_state(), before)
     with pytest.raises(ActionError, match="same place"):
         PixelAction.from_clicks((100, 100), (100.5, 100), 90)
+
+
+def test_a_push_leaving_the_workspace_is_shortened_to_its_edge_or_refused_if_configured(engine):
+    trial = engine.start_trial("human", "easy", 0)
+    frame = engine.last.frame
+    finger_z = engine.table.finger_center_z
+    start, end = project_points(frame.intrinsics, frame.base_T_cam,
+                                np.array([[0.31, 0.0, engine.table.cloth_top_z], [0.21, 0.0, engine.table.cloth_top_z]]))
+    toward_the_base = PixelAction(tuple(start), tuple(end), "human")  # 0.10 m, the box ends at x = 0.25
+    engine.config = dataclasses.replace(engine.config, min_push_fraction=1.0)
+    with pytest.raises(TargetRefused, match="outside the workspace"):
+        engine.execute(toward_the_base)
+    engine.config = dataclasses.replace(engine.config, min_push_fraction=0.5)
+    record = engine.execute(toward_the_base)
+    metres = record["action"]["metres"]
+    assert metres["requested_distance"] == pytest.approx(0.10, abs=0.002)
+    assert metres["distance"] == pytest.approx(0.06, abs=0.003)
+    assert record["robot"]["end"][0] >= 0.25 and metres["point"][2] == pytest.approx(finger_z)
+    assert load_session(trial.folder).steps[-1]["action"]["metres"] == metres
 
 
 def test_a_second_action_while_moving_is_refused(engine):
