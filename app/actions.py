@@ -56,11 +56,11 @@ class WorldAction:
     point: tuple[float, float, float]
     direction: tuple[float, float]
     distance: float
-    requested_distance: float | None = None  # set when the push was shortened to stay allowed
+    requested_distance: float  # what the pixels asked for; `distance` is less if the push was shortened
 
     def to_dict(self) -> dict[str, Any]:
         return {"point": list(self.point), "direction": list(self.direction), "distance": self.distance,
-                "requested_distance": self.distance if self.requested_distance is None else self.requested_distance}
+                "requested_distance": self.requested_distance}
 
 
 def check_on_image(action: PixelAction, width: int, height: int) -> None:
@@ -83,4 +83,5 @@ def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> WorldAc
         point=(float(start[0]), float(start[1]), table.finger_center_z),
         direction=(float(delta[0] / distance), float(delta[1] / distance)),
         distance=distance,
+        requested_distance=distance,
     )

@@ -7,9 +7,9 @@ refused, not queued), and every completed step is on disk before `execute` retur
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -239,8 +239,7 @@ class TrialEngine:
             point, direction = np.array(world.point), np.array(world.direction)
             distance = longest_allowed_push(self.robot.check_push, point, direction, world.distance,
                                             self.config.min_push_fraction)
-            if distance < world.distance:
-                world = dataclasses.replace(world, distance=distance, requested_distance=world.distance)
+            world = dataclasses.replace(world, distance=distance)
             started = now_iso()
             try:
                 report = self.robot.push(point, direction, world.distance)

@@ -1,11 +1,12 @@
 """The Franka Emika Panda as a `Robot`, through panda-py.
 
 One push: check every waypoint (workspace box, then IK with the tool pointing down at a yaw that
-reaches them all), move above the start (`move_to_pose`, at that yaw), then press–drag–lift under a Cartesian impedance controller that
-follows a planned `motion.CartesianTrajectory` whose contact segment runs `press_depth` below the
-cloth (the z stiffness × depth is the press force), and return to the observation pose. Every
-`move_to_*` that returns False is followed by `raise_error()`, control-loop errors surface from
-`ctx.ok()`, and both become `RobotFault`; `recover()` runs libfranka's automatic error recovery.
+reaches them all), move above the start (`move_to_pose`, at that yaw), then press–drag–lift
+under a Cartesian impedance controller that follows a planned `motion.CartesianTrajectory` whose
+contact segment runs `press_depth` below the cloth (the z stiffness × depth is the press force),
+and return to the observation pose. Every `move_to_*` that returns False is followed by
+`raise_error()`, control-loop errors surface from `ctx.ok()`, and both become `RobotFault`;
+`recover()` runs libfranka's automatic error recovery.
 The e-stop stops the controller and libfranka's running motion at once.
 
 Frames: positions are the finger-ball centre in the base frame; the flange sits `finger_length`
