@@ -7,6 +7,7 @@ who chose the pixels.
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +17,7 @@ from robot.geometry import TableGeometry, pixels_to_plane
 from robot.protocols import Frame
 
 
-class ActionError(ValueError):
+class ActionError(MwordError, ValueError):
     """An action that cannot be executed as given (off the image, zero length, ...)."""
 
 

@@ -10,19 +10,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
+from perception.errors import USER_ERRORS
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 
 from .actions import ActionError
-from .imageio import ImageFileError, read_image, write_image
-from .session import SessionError
-from robot.calibration import CalibrationError
-from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
+from .imageio import read_image, write_image
 
-USER_ERRORS: tuple[type[Exception], ...] = (
-    PerceptionError, ImageFileError, ActionError, SessionError, DeviceUnavailable, TargetRefused, RobotFault,
-    CalibrationError, OSError,
-)
+
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:

@@ -23,6 +23,7 @@ import viser
 import viser.uplot
 
 from perception import OverlayLayers, draw_overlay
+from perception.errors import USER_ERRORS
 from perception.overlay import draw_arrow
 from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
@@ -37,7 +38,7 @@ log = logging.getLogger("mword.console")
 IMAGE_NODE = "/camera"
 CAMERA_HEIGHT = 0.72  # viewer height above the unit-wide image: it then fills a typical window
 PENDING, PLANNED, PROPOSED = (0, 255, 255), (0, 160, 255), (0, 0, 255)
-EXPECTED_ERRORS = (ActionError, EngineBusy, TargetRefused, RobotFault, DeviceUnavailable, ValueError)
+EXPECTED_ERRORS = USER_ERRORS  # the CLI's catch list: one line for the user, never a traceback
 
 
 def ray_to_pixel(

@@ -7,6 +7,7 @@ refused, not queued), and every completed step is on disk before `execute` retur
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 import dataclasses
 import threading
 from collections.abc import Callable
@@ -26,7 +27,7 @@ from .policies import Policy
 from .session import SessionWriter, new_session_id, now_iso
 
 
-class EngineBusy(RuntimeError):
+class EngineBusy(MwordError, RuntimeError):
     """An action arrived while another one is running."""
 
 

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.errors import ConfigError
+
 from .session import SessionError, load_session
 
 
@@ -46,7 +48,7 @@ def parse_seeds(text: str) -> list[int]:
             else:
                 seeds.append(int(part))
     except ValueError:
-        raise ValueError(f"seeds {text!r}: use a range like 0-9 or a list like 0,3,5") from None
+        raise ConfigError(f"seeds {text!r}: use a range like 0-9 or a list like 0,3,5") from None
     return seeds
 
 

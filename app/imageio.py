@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 
-class ImageFileError(ValueError):
+class ImageFileError(MwordError, ValueError):
     """A path that does not hold an image we can read, or cannot be written."""
 
 

@@ -7,6 +7,7 @@ written first, so a crash loses at most the step in flight. session.json is rewr
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 import json
 import os
 import secrets
@@ -24,7 +25,7 @@ STEPS = "steps.jsonl"
 FRAMES = "frames"
 
 
-class SessionError(ValueError):
+class SessionError(MwordError, ValueError):
     """A folder that is not a readable session; the message names the file (and line)."""
 
 

@@ -11,6 +11,7 @@ cam_T_target by PnP, then `cv2.calibrateHandEye` for tool_T_cam. Two checks guar
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ MIN_ROTATION_SPREAD_DEG = 10.0
 MAX_CONSISTENT_MM = 10.0
 
 
-class CalibrationError(ValueError):
+class CalibrationError(MwordError, ValueError):
     """Calibration input that cannot give a trustworthy tool_T_cam."""
 
 

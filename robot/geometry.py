@@ -11,6 +11,7 @@ then sits one radius above that point. Depth is only ever a check.
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +19,7 @@ import cv2
 import numpy as np
 
 
-class GeometryError(ValueError):
+class GeometryError(MwordError, ValueError):
     """A pixel or pose for which the pixel → table chain has no answer."""
 
 

@@ -7,6 +7,7 @@ target fails the workspace or reachability check, and `RobotFault` when motion f
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -15,15 +16,15 @@ import numpy as np
 from .geometry import CameraIntrinsics
 
 
-class DeviceUnavailable(RuntimeError):
+class DeviceUnavailable(MwordError, RuntimeError):
     """The camera or robot is not connected (or its driver is missing)."""
 
 
-class TargetRefused(ValueError):
+class TargetRefused(MwordError, ValueError):
     """A motion target outside the workspace or out of the arm's reach; nothing was sent."""
 
 
-class RobotFault(RuntimeError):
+class RobotFault(MwordError, RuntimeError):
     """Motion started but failed (control-loop error, reflex, e-stop)."""
 
 

@@ -6,6 +6,7 @@ import importlib
 import pkgutil
 
 from perception import MwordConfig
+from perception.errors import ConfigError
 
 from .base import Policy, PolicyFactory
 
@@ -25,7 +26,7 @@ def available_policies() -> dict[str, PolicyFactory]:
 def make_policy(name: str, config: MwordConfig, seed: int = 0) -> Policy:
     policies = available_policies()
     if name not in policies:
-        raise ValueError(f"unknown policy {name!r}: choose one of {', '.join(policies)}")
+        raise ConfigError(f"unknown policy {name!r}: choose one of {', '.join(policies)}")
     return policies[name](config, seed)
 
 

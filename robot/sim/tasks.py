@@ -21,6 +21,8 @@ from typing import Literal
 
 import numpy as np
 
+from perception.errors import ConfigError
+
 from .model import build_xml
 from .world import SimWorld
 
@@ -64,7 +66,7 @@ def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
 def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
     """Put `world` into the task's initial state, simulating it from the flat cloth."""
     if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}: choose one of {', '.join(TASKS)}")
+        raise ConfigError(f"unknown task {task!r}: choose one of {', '.join(TASKS)}")
     world.reset_flat()
     if task == "flat":
         return

@@ -8,6 +8,7 @@ time); everything that touches the cloth is simulated.
 
 from __future__ import annotations
 
+from perception.errors import MwordError
 import threading
 import time
 from collections.abc import Callable
@@ -21,7 +22,7 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 CLEARANCE = 0.01  # m of air between the finger and the highest cloth point when moving above it
 
 
-class SimExploded(RuntimeError):
+class SimExploded(MwordError, RuntimeError):
     """The cloth left the table or went NaN: the physics state is unusable."""
 
 
