@@ -1,6 +1,10 @@
 """The simulated top-down camera: MuJoCo's offscreen renderer as a `Camera`.
 
-Shadows are off (they put blotchy artefacts on the cloth). The renderer's GL context belongs to
+Shadows are off (they put blotchy artefacts on the cloth). Each frame gets mild sensor noise
+(σ ≈ 2 grey levels, like a RealSense colour stream in room light) cut from one fixed noise tile
+at an offset taken from a checksum of the physics state: the same state gives the same image
+bit for bit, a changed state gives different noise, and it costs ~2 ms instead of ~15 ms for
+fresh normal draws. The renderer's GL context belongs to
 the thread that created it, so `read()` creates it lazily on first use in the calling thread and
 must keep being called from that thread (the console renders from one frame thread).
 """
@@ -10,6 +14,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+import zlib
 
 import mujoco
 import numpy as np
@@ -18,6 +23,15 @@ from ..geometry import CameraIntrinsics, look_down_pose
 from ..protocols import DeviceUnavailable, Frame
 from ..gl import DEBIAN_GL_PACKAGES
 from .world import SimWorld
+
+
+NOISE_SIGMA = 2.0  # grey levels
+NOISE_MARGIN = 64  # px the noise tile is larger than the frame on each axis: the offset range
+
+
+def noise_tile(size: int) -> np.ndarray:
+    rng = np.random.default_rng(4321)
+    return np.round(rng.normal(0, NOISE_SIGMA, (size + NOISE_MARGIN, size + NOISE_MARGIN, 3))).astype(np.int16)
 
 
 class SimCamera:
@@ -31,6 +45,7 @@ class SimCamera:
         self._index = 0
         self._last: Frame | None = None
         self._last_version = -1
+        self._noise = noise_tile(config.image_size)
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -65,8 +80,9 @@ class SimCamera:
                 return self._last
             renderer.update_scene(self.world.data, camera="top")
             sim_time = float(self.world.data.time)
+            checksum = zlib.crc32(self.world.data.qpos.tobytes())
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        rgb = renderer.render()
+        rgb = self._add_noise(renderer.render(), checksum)
         self._index += 1
         self._last_version = version
         self._last = Frame(
@@ -77,6 +93,12 @@ class SimCamera:
             index=self._index,
         )
         return self._last
+
+    def _add_noise(self, rgb: np.ndarray, checksum: int) -> np.ndarray:
+        row, col = checksum % NOISE_MARGIN, (checksum // NOISE_MARGIN) % NOISE_MARGIN
+        height, width = rgb.shape[:2]
+        noisy = rgb.astype(np.int16) + self._noise[row : row + height, col : col + width]
+        return np.clip(noisy, 0, 255).astype(np.uint8)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -1,16 +1,21 @@
 """The MJCF of the simulated world, generated from one config so every size is in one place.
 
 The physics values are DESIGN.md's findings on this machine (mujoco 4.0.1, CPU): a 25×25 flex
-grid with bending plasticity (`yield`) so creases persist, the discrete integrator (implicit
-ones are refused for flex elasticity), a ball finger on three slide joints with position
-actuators and a capped z force (a mocap ball cannot drag cloth), and contact bits that let the
-ball touch the cloth but not the table. The world frame is the Panda's base frame: the table
-top is z = 0 and the cloth lies centred in front of the robot.
+grid with bending plasticity (`yield`) so creases persist, self-collision on (`auto`: no
+pierced triangles), the discrete integrator (implicit ones are refused for flex elasticity), a
+ball finger on three slide joints with position actuators and a capped z force (a mocap ball
+cannot drag cloth), contact bits that let the ball touch the cloth, and one explicit low-friction
+ball–table pair so the finger rests on the table (never sinks into it) and slides off the cloth.
+The world frame is the Panda's base frame: the table top is z = 0 and the cloth lies centred in
+front of the robot.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import mujoco
+import numpy as np
 
 from ..geometry import TableGeometry
 
@@ -19,15 +24,24 @@ from ..geometry import TableGeometry
 class SimConfig:
     grid: int = 25
     cloth_size: float = 0.40
-    cloth_mass: float = 0.1
+    cloth_mass: float = 0.05
     cloth_center: tuple[float, float] = (0.50, 0.0)
     vertex_radius: float = 0.003
     young: float = 8.7e5
     bending_yield: float = 0.001
-    friction: float = 0.6
+    friction: float = 0.8
+    selfcollide: str = "auto"
+    contact_solref: str = "-4000 -4000"
     finger_radius: float = 0.02
     finger_friction: float = 1.0
+    finger_table_friction: float = 0.1
+    finger_mass: float = 0.5  # kg; soft contacts sink by ~F·(2·timestep)²/m: 0.1 kg sank 2.5 mm at 1 N
     press_force: float = 1.0
+    # The finger-centre box (base frame, m) pushes must stay in. Along y it leaves 25 cm beside the
+    # cloth; along x the Panda's tool-down reach at table height (x 0.30–0.75 m at y = 0, checked
+    # separately by PandaReach) is the tighter limit, so the box does not pretend otherwise.
+    workspace_lower: tuple[float, float, float] = (0.25, -0.45, 0.0)
+    workspace_upper: tuple[float, float, float] = (0.80, 0.45, 0.45)
     camera_height: float = 0.75
     camera_fovy: float = 50.0
     image_size: int = 720
@@ -55,6 +69,46 @@ class SimConfig:
         )
 
 
+FABRIC_TEXELS = 512  # over the 0.4 m cloth: 0.8 mm per texel, a thread every 2 texels
+
+
+def fabric_texture(texels: int = FABRIC_TEXELS) -> np.ndarray:
+    """(texels, texels, 3) uint8 plain-weave shading, the same every time: alternating warp and
+    weft floats, per-thread brightness (uneven yarn) and a soft mottle, all within ±12 % so the
+    cloth stays one saturated colour for segmentation and the Gabor bank (λ ≈ 20 px) ignores it."""
+    rng = np.random.default_rng(1234)
+    i, j = np.mgrid[0:texels, 0:texels]
+    over = ((i // 2 + j // 2) % 2).astype(float)  # which yarn lies on top in each 2×2 cell
+    warp, weft = rng.normal(0, 0.04, texels)[j], rng.normal(0, 0.04, texels)[i]
+    across = np.cos(np.pi * (np.where(over > 0, i, j) % 2 - 0.5))  # yarn crown bright, gaps dark
+    coarse = rng.normal(0, 1, (texels // 32, texels // 32))
+    mottle = np.kron(coarse, np.ones((32, 32)))
+    mottle = np.real(np.fft.ifft2(np.fft.fft2(mottle) * np.fft.fft2(np.outer(*[np.hanning(33)] * 2), mottle.shape)))
+    mottle = 0.03 * mottle / (np.abs(mottle).max() + 1e-12)
+    shade = 0.90 + 0.06 * across + np.where(over > 0, warp, weft) + mottle
+    grey = np.clip(shade, 0.0, 1.0) * 255
+    return np.repeat(grey[..., None], 3, axis=2).astype(np.uint8)
+
+
+def paint_fabric(model: mujoco.MjModel) -> None:
+    """Replace the placeholder `fabric` texture with `fabric_texture()` (before any renderer
+    uploads textures: MjModel textures are plain arrays until then)."""
+    texture = model.texture("fabric")
+    start, size = int(model.tex_adr[texture.id]), FABRIC_TEXELS * FABRIC_TEXELS * 3
+    model.tex_data[start : start + size] = fabric_texture().reshape(-1)
+
+
+def apply_lighting(model: mujoco.MjModel, seed: int) -> None:
+    """Vary the sun's direction and brightness and the ambient light per task seed (like a lab
+    across a day): deterministic in the seed, so the same task renders the same image."""
+    rng = np.random.default_rng([seed, 77])
+    sun = model.light("sun").id
+    azimuth, tilt = rng.uniform(0, 2 * np.pi), rng.uniform(0.25, 0.6)
+    model.light_dir[sun] = [np.cos(azimuth) * tilt, np.sin(azimuth) * tilt, -1.0]
+    model.light_diffuse[sun] = [rng.uniform(0.55, 0.75)] * 3
+    model.vis.headlight.ambient[:] = [rng.uniform(0.10, 0.20)] * 3
+
+
 def build_xml(config: SimConfig) -> str:
     n, spacing = config.grid, config.cloth_size / (config.grid - 1)
     cx, cy = config.cloth_center
@@ -78,7 +132,8 @@ def build_xml(config: SimConfig) -> str:
   </visual>
   <asset>
     <material name="table" rgba="0.47 0.47 0.46 1" specular="0" shininess="0"/>
-    <material name="cloth" rgba="0.12 0.32 0.85 1" specular="0" shininess="0"/>
+    <texture name="fabric" type="2d" builtin="flat" width="{FABRIC_TEXELS}" height="{FABRIC_TEXELS}" rgb1="1 1 1"/>
+    <material name="cloth" texture="fabric" rgba="0.12 0.32 0.85 1" specular="0" shininess="0"/>
     <material name="finger" rgba="0.85 0.85 0.82 1" specular="0.2"/>
   </asset>
   <worldbody>
@@ -91,7 +146,7 @@ def build_xml(config: SimConfig) -> str:
       <joint name="finger_x" type="slide" axis="1 0 0" range="-0.2 1.2" damping="0"/>
       <joint name="finger_y" type="slide" axis="0 1 0" range="-0.7 0.7"/>
       <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6"/>
-      <geom name="ball" type="sphere" size="{config.finger_radius}" mass="0.1" material="finger"
+      <geom name="ball" type="sphere" size="{config.finger_radius}" mass="{config.finger_mass}" material="finger"
             contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}"/>
     </body>
 {grasps}
@@ -100,13 +155,17 @@ def build_xml(config: SimConfig) -> str:
               mass="{config.cloth_mass}" material="cloth">
       <elasticity young="{config.young}" poisson="0.2" thickness="3.5e-4" elastic2d="both" damping="0.01"
                   yield="0 {config.bending_yield}"/>
-      <contact condim="3" friction="{config.friction}" solref="0.005 1" solimp="0.95 0.99 0.0001"
-               contype="3" conaffinity="3" selfcollide="none"/>
+      <contact condim="3" friction="{config.friction}" solref="{config.contact_solref}" solimp="0.95 0.99 0.0001"
+               contype="3" conaffinity="3" selfcollide="{config.selfcollide}"/>
     </flexcomp>
   </worldbody>
   <equality>
 {welds}
   </equality>
+  <contact>
+    <pair geom1="ball" geom2="table" condim="3" solref="0.004 1" solimp="0.95 0.99 0.001"
+          friction="{config.finger_table_friction} {config.finger_table_friction} 0.005 0.0001 0.0001"/>
+  </contact>
   <actuator>
     <position name="drive_x" joint="finger_x" kp="3000" dampratio="1" ctrlrange="-0.2 1.2"/>
     <position name="drive_y" joint="finger_y" kp="3000" dampratio="1" ctrlrange="-0.7 0.7"/>

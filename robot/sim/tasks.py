@@ -1,10 +1,11 @@
 """Seeded initial states for the thesis's two tasks, built once and cached on disk.
 
 - flat: the cloth as built, settled — the reference the thesis measures before making wrinkles.
-- easy: 3–5 seeded inward pushes from the edges, then a 1 s settle: wrinkles that 2D pushes can
-  remove.
-- hard: one seeded corner folded over first (grasped by a temporary weld, laid over along an arc,
-  released), then the easy crumpling.
+- easy: 10–16 short seeded inward pushes from the edges (any that folds the cloth over or
+  raises a ridge above 2.5 cm undone), a 1.5 s settle, centred: wrinkles and buckles only,
+  which 2D pushes can remove.
+- hard: one seeded corner folded flat onto the cloth first (grasped by a temporary weld, laid
+  over along an arc, released), then the easy crumpling.
 
 A built state is the MuJoCo integration state (positions, velocities and the flex plasticity),
 saved under `$MWORD_CACHE` (default `~/.cache/mword-console/sim`) in a file keyed by the task,
@@ -23,12 +24,18 @@ import numpy as np
 
 from perception.errors import ConfigError
 
-from .model import build_xml
-from .world import SimWorld
+from .model import apply_lighting, build_xml
+from . import mesh
+from .world import SimExploded, SimWorld
 
 TaskName = Literal["flat", "easy", "hard"]
 TASKS: tuple[TaskName, ...] = ("flat", "easy", "hard")
-BUILDER_VERSION = 1
+BUILDER_VERSION = 2
+CRUMPLE_PUSHES = (10, 17)  # [low, high) short inward pushes per crumpled state
+ATTEMPTS = 30  # pushes drawn at most per state (easy undoes those that fold the cloth over)
+MAX_FLIPPED = 0.015  # easy: share of triangles upside down a push may leave
+MAX_RIDGE = 0.025  # m, easy: highest vertex a push may leave
+SETTLE_S = 1.5  # s the crumpled cloth rests before it is saved (it stops moving in ~1 s)
 
 
 @dataclass(frozen=True)
@@ -43,28 +50,70 @@ def edge_vertices(grid: int) -> np.ndarray:
     return np.flatnonzero((ix == 0) | (iy == 0) | (ix == grid - 1) | (iy == grid - 1))
 
 
-def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
-    """3–5 inward pushes, each planned on the cloth as it lies after the previous ones: start
-    3–5 cm inside a random outline vertex, head for the cloth’s centroid ± 25°, 4–8 cm long."""
+def crumple(world: SimWorld, rng: np.random.Generator, limits: bool) -> list[Push]:
+    """Many short inward pushes (`CRUMPLE_PUSHES`), each planned on the cloth as it lies after
+    the previous ones: start 2–4 cm inside a random outline vertex, head for the cloth's
+    centroid ± 25°, 2–3.5 cm long. Short compressions make low ridges and buckles.
+
+    With `limits` (the easy task) a push that leaves more than `MAX_FLIPPED` of the triangles
+    upside down or a ridge higher than `MAX_RIDGE` is undone and another drawn (at most
+    `ATTEMPTS` draws in all), as a person making "wrinkles only" would smooth a fold-over out.
+    """
     outline = edge_vertices(world.config.grid)
-    pushes = []
-    for _ in range(int(rng.integers(3, 6))):
+    tris = mesh.triangles(world.model)
+    rest = np.array([world.config.rest_position(v) for v in range(world.config.grid**2)])
+    pushes: list[Push] = []
+    wanted = int(rng.integers(*CRUMPLE_PUSHES))
+    for _ in range(ATTEMPTS):
+        if len(pushes) == wanted:
+            break
         vertices = world.cloth_vertices()[:, :2]
         edge = vertices[int(rng.choice(outline))]
         inward = vertices.mean(axis=0) - edge
         inward /= np.linalg.norm(inward)
         angle = float(rng.uniform(-0.45, 0.45))
         rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-        start = edge + inward * float(rng.uniform(0.03, 0.05))
-        end = start + rotation @ inward * float(rng.uniform(0.04, 0.08))
+        start = edge + inward * float(rng.uniform(0.02, 0.04))
+        end = start + rotation @ inward * float(rng.uniform(0.02, 0.035))
         push = Push(tuple(start), tuple(end))
-        world.press_drag_lift(np.array(push.start), np.array(push.end))
+        before = world.get_state()
+        world.press_drag_lift(np.array(push.start), np.array(push.end), honour_stop=False)
+        after = world.cloth_vertices()
+        if limits and (
+            mesh.flipped_fraction(after, rest, tris) > MAX_FLIPPED or after[:, 2].max() > MAX_RIDGE
+        ):
+            world.set_state(before)
+            continue
         pushes.append(push)
     return pushes
 
 
+def iron_flap(world: SimWorld, corner_xy: np.ndarray, landing: np.ndarray) -> None:
+    """Smooth a fresh fold flat as a hand would: three drags over the flap from the crease toward
+    the folded corner. The fold is held in an arc while it is laid over, and the bending
+    plasticity keeps part of that arc; without this the flap stands 2–4 cm high."""
+    crease = (corner_xy + landing) / 2
+    toward = (landing - crease) / np.linalg.norm(landing - crease)
+    along = np.array([-toward[1], toward[0]])
+    length = float(np.linalg.norm(landing - crease)) - world.config.finger_radius
+    for offset in (0.0, -0.05, 0.05):
+        start = crease + along * offset + toward * world.config.finger_radius
+        world.press_drag_lift(start, start + toward * length * (1 - abs(offset) * 6), honour_stop=False)
+
+
+def centre(world: SimWorld) -> None:
+    """Translate the cloth so its bounding box is centred where the flat cloth lies."""
+    vertices = world.cloth_vertices()[:, :2]
+    middle = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    world.shift_cloth(np.asarray(world.config.cloth_center) - middle)
+
+
 def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
-    """Put `world` into the task's initial state, simulating it from the flat cloth."""
+    """Put `world` into the task's initial state, simulating it from the flat cloth.
+
+    The e-stop does not interrupt a build (the pushes ignore it), so a built state is always the
+    whole recipe; the caller decides whether to cache it.
+    """
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}: choose one of {', '.join(TASKS)}")
     world.reset_flat()
@@ -75,11 +124,29 @@ def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
         corner = int(rng.integers(4))
         corner_xy = np.array(world.config.rest_position(world.config.corner_vertices[corner])[:2])
         center = np.array(world.config.cloth_center)
-        landing = corner_xy + (center - corner_xy) * float(rng.uniform(1.0, 1.2))
+        landing = corner_xy + (center - corner_xy) * float(rng.uniform(0.9, 1.1))
         world.fold_corner(corner, landing)
-    crumple(world, rng)
-    world.simulate(1.0)
+        iron_flap(world, corner_xy, landing)
+    crumple(world, rng, limits=task == "easy")
+    world.simulate(SETTLE_S)
+    centre(world)
     world.check_sane()
+
+
+def check_state(world: SimWorld, state: np.ndarray) -> None:
+    """Refuse a cached state that is not a settled cloth of this world: wrong size, NaN, or a
+    cloth off the table or far from centre (ValueError: the caller rebuilds)."""
+    if state.shape != world.get_state().shape or not np.all(np.isfinite(state)):
+        raise ValueError("cached state has the wrong size or is not finite")
+    world.set_state(state)
+    try:
+        world.check_sane()
+    except SimExploded as error:
+        raise ValueError(str(error)) from error
+    vertices = world.cloth_vertices()[:, :2]
+    middle = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    if np.linalg.norm(middle - world.config.cloth_center) > 0.01:
+        raise ValueError("cached cloth is not centred")
 
 
 def cache_dir() -> Path:
@@ -92,14 +159,19 @@ def cache_path(world: SimWorld, task: TaskName, seed: int) -> Path:
 
 
 def load_task(world: SimWorld, task: TaskName, seed: int, use_cache: bool = True) -> bool:
-    """Restore the task's initial state, building (and caching) it if needed. True if cached."""
+    """Restore the task's initial state, building (and caching) it if needed, and light the
+    scene for the seed. True if cached."""
+    apply_lighting(world.model, seed)
     path = cache_path(world, task, seed)
     if use_cache and path.is_file():
         try:
-            world.set_state(np.load(path))
+            state = np.load(path)
+            if task != "flat":
+                check_state(world, state)
+            world.set_state(state)
             return True
         except (ValueError, OSError):
-            path.unlink(missing_ok=True)  # a stale or truncated cache file: rebuild it
+            path.unlink(missing_ok=True)  # a stale, truncated or broken cache file: rebuild it
     build_task(world, task, seed)
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)

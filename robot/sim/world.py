@@ -16,10 +16,11 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from .model import SimConfig, build_xml
+from .model import SimConfig, build_xml, paint_fabric
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 CLEARANCE = 0.01  # m of air between the finger and the highest cloth point when moving above it
+TOUCH_GAP = 0.002  # m of air under the finger where a press starts
 
 
 class SimExploded(MwordError, RuntimeError):
@@ -30,15 +31,21 @@ class SimWorld:
     def __init__(self, config: SimConfig = SimConfig()) -> None:
         self.config = config
         self.model = mujoco.MjModel.from_xml_string(build_xml(config))
+        paint_fabric(self.model)
         self.data = mujoco.MjData(self.model)
         self.lock = threading.RLock()
         self._finger_qpos = self.model.joint("finger_x").qposadr[0]
         self._finger_dof = self.model.joint("finger_x").dofadr[0]
         self._grasp_mocaps = [self.model.body(f"grasp_{i}").mocapid[0] for i in range(4)]
         self._grasp_eqs = [self.model.equality(f"grasp_{i}").id for i in range(4)]
+        vertex_bodies = self.model.flex_vertbodyid[: self.model.flex_vertnum[0]]
+        self._vertex_joints = np.concatenate(
+            [np.arange(self.model.body_jntadr[b], self.model.body_jntadr[b] + self.model.body_jntnum[b]) for b in vertex_bodies]
+        )
         self.stop_requested = threading.Event()
         self.version = 0  # bumped by every change of the physics state: lets the camera skip re-renders
         self.reader_waiting = threading.Event()  # set by a renderer blocked on `lock` (see simulate)
+        self.last_lowest_z = float("nan")  # finger-centre lowest z of the last press_drag_lift
         self.reset_flat()
 
     # --- state ---------------------------------------------------------------------------
@@ -64,6 +71,16 @@ class SimWorld:
     def cloth_vertices(self) -> np.ndarray:
         with self.lock:
             return self.data.flexvert_xpos.copy()
+
+    def shift_cloth(self, shift_xy: np.ndarray) -> None:
+        """Translate the whole cloth on the table (every vertex's slide joints), shape and
+        plasticity unchanged: the task builder centres a crumpled cloth with it."""
+        shift = np.array([shift_xy[0], shift_xy[1], 0.0])
+        with self.lock:
+            addresses = self.model.jnt_qposadr[self._vertex_joints]
+            self.data.qpos[addresses] += self.model.jnt_axis[self._vertex_joints] @ shift
+            mujoco.mj_forward(self.model, self.data)
+            self.version += 1
 
     def finger_position(self) -> np.ndarray:
         with self.lock:
@@ -109,25 +126,42 @@ class SimWorld:
         """Finger-centre height that clears the whole cloth."""
         return float(self.cloth_vertices()[:, 2].max()) + self.config.finger_radius + CLEARANCE
 
+    def touch_height(self, xy: np.ndarray) -> float:
+        """Finger-centre height just above the cloth (or table) under `xy`: the press starts
+        there, so the finger lands slowly instead of dropping through the cloth onto the table."""
+        vertices = self.cloth_vertices()
+        near = np.linalg.norm(vertices[:, :2] - xy, axis=1) < self.config.finger_radius + 2 * self.config.vertex_radius
+        top = float(vertices[near, 2].max()) + self.config.vertex_radius if near.any() else 0.0
+        return top + self.config.finger_radius + TOUCH_GAP
+
     # --- finger motions ------------------------------------------------------------------
     def press_drag_lift(
         self, start_xy: np.ndarray, end_xy: np.ndarray, speed: float = 0.25, press_time: float = 0.15,
-        lift_time: float = 0.12,
+        lift_time: float = 0.12, honour_stop: bool = True,
     ) -> list[tuple[float, float, float]]:
         """Press at start with the capped force, drag to end at `speed` m/s, lift. Returns the
-        finger path sampled along the drag. Stops early if `stop_requested` is set."""
+        finger path sampled along the drag and records the finger centre's lowest z in
+        `last_lowest_z`. Stops early if `stop_requested` is set, unless `honour_stop` is False
+        (the task builder: a state it builds must be the whole recipe, never a stopped half)."""
         start_xy, end_xy = np.asarray(start_xy, float), np.asarray(end_xy, float)
         above = self.clear_height()
-        self.teleport_finger((start_xy[0], start_xy[1], above))
+        self.teleport_finger((start_xy[0], start_xy[1], self.touch_height(start_xy)))
         press_target = -0.05  # below the table: the capped force, not the target, sets the press
         with self.lock:
             self.data.ctrl[2] = press_target
-        self.simulate(press_time)
+        lowest = [float(self.finger_position()[2])]
+        z_index = self._finger_qpos + 2
+
+        def track(_: int) -> None:
+            lowest[0] = min(lowest[0], float(self.data.qpos[z_index]))
+
+        self.simulate(press_time, track)
         drag_steps = max(1, int(np.linalg.norm(end_xy - start_xy) / speed / self.model.opt.timestep))
         path: list[tuple[float, float, float]] = []
 
         def ramp(i: int) -> None:
-            if self.stop_requested.is_set():
+            track(i)
+            if honour_stop and self.stop_requested.is_set():
                 return
             target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
             self.data.ctrl[0:2] = target
@@ -135,6 +169,7 @@ class SimWorld:
                 path.append(tuple(float(x) for x in self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
 
         self.simulate(drag_steps * self.model.opt.timestep, ramp)
+        self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
         path.append(tuple(float(x) for x in self.finger_position()))
         with self.lock:
             self.data.ctrl[0:2] = self.finger_position()[:2]

@@ -1,0 +1,91 @@
+"""The mesh oracle: a lookahead planner that knows the cloth mesh — what pushing can achieve.
+
+Candidates come from where the cloth is against where it should be: the flat cloth's shape is
+fitted rigidly (2D Kabsch: rotation + translation) to the current vertices, and the vertices
+farthest from their fitted flat positions are pushed toward them, each at two lengths. Each
+candidate is executed on a private copy of the world (a second `SimWorld` of the same config,
+restored with `set_state`) exactly as `SimRobot.push` runs it — press–drag–lift, then 0.2 s of
+settling — and scored by the mesh's top-view coverage (`mesh.top_coverage`). The live world is
+only read. A greedy farthest-vertex rule without the lookahead stalls at rC 0.94–0.98.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..protocols import TargetRefused
+from . import mesh
+from .model import SimConfig
+from .world import SimWorld
+
+SETTLE_AFTER_PUSH_S = 0.2  # what SimRobot.push simulates after press_drag_lift
+MIN_SPACING = 0.05  # m between the vertices candidates start from
+MIN_PUSH, MAX_PUSH = 0.03, 0.12  # m
+LENGTH_FACTORS = (1.0, 1.6)  # push length per displacement; the cloth follows a drag by ~90 %
+BACK_OFF = 0.01  # m the press starts behind the vertex, so the ball covers it and cloth behind it
+
+
+def rigid_fit(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """`source` (N, 2) moved by the rotation + translation that best fits it onto `target`."""
+    source_mean, target_mean = source.mean(axis=0), target.mean(axis=0)
+    u, _, vt = np.linalg.svd((source - source_mean).T @ (target - target_mean))
+    d = np.sign(np.linalg.det(u @ vt))
+    rotation = (u @ np.diag([1.0, d]) @ vt).T
+    return (source - source_mean) @ rotation.T + target_mean
+
+
+class MeshOracle:
+    def __init__(self, config: SimConfig, candidates: int = 6, drag_speed: float = 0.25) -> None:
+        self.config = config
+        self.candidates = candidates
+        self.drag_speed = drag_speed
+        self.rest = np.array([config.rest_position(v) for v in range(config.grid**2)])
+        self._lookahead: SimWorld | None = None
+        self._triangles: np.ndarray | None = None
+
+    def proposals(self, vertices: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Candidate (start_xy, end_xy) finger-centre pushes for the cloth in `vertices`."""
+        current = vertices[:, :2]
+        goal = rigid_fit(self.rest[:, :2], current)
+        displacement = goal - current
+        distance = np.linalg.norm(displacement, axis=1)
+        chosen: list[int] = []
+        for vertex in np.argsort(-distance):
+            if distance[vertex] < 1e-3 or len(chosen) * len(LENGTH_FACTORS) >= self.candidates:
+                break
+            if all(np.linalg.norm(current[vertex] - current[c]) >= MIN_SPACING for c in chosen):
+                chosen.append(int(vertex))
+        pushes = []
+        for vertex in chosen:
+            direction = displacement[vertex] / distance[vertex]
+            start = current[vertex] - direction * BACK_OFF
+            for factor in LENGTH_FACTORS:
+                length = float(np.clip(distance[vertex] * factor + BACK_OFF, MIN_PUSH, MAX_PUSH))
+                pushes.append((start, start + direction * length))
+        return pushes[: self.candidates]
+
+    def score(self, world: SimWorld, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+        """Top-view coverage (m²) after executing the push on the private copy from `state`."""
+        world.set_state(state)
+        world.press_drag_lift(start, end, speed=self.drag_speed)
+        world.simulate(SETTLE_AFTER_PUSH_S)
+        return mesh.top_coverage(world.cloth_vertices(), self._triangles, self.config.cloth_center)
+
+    def plan(
+        self, world: SimWorld, allowed: Callable[[np.ndarray, np.ndarray], bool] = lambda s, e: True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The best allowed candidate push (start_xy, end_xy) for the live `world`'s cloth.
+
+        Raises TargetRefused if no candidate is allowed."""
+        if self._lookahead is None:
+            self._lookahead = SimWorld(self.config)
+            self._triangles = mesh.triangles(self._lookahead.model)
+        with world.lock:
+            state, vertices = world.get_state(), world.cloth_vertices()
+        pushes = [(s, e) for s, e in self.proposals(vertices) if allowed(s, e)]
+        if not pushes:
+            raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
+        scores = [self.score(self._lookahead, state, s, e) for s, e in pushes]
+        return pushes[int(np.argmax(scores))]
