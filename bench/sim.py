@@ -1,7 +1,10 @@
-"""Simulated-world speed: physics step, one press–drag action, one render, task builds.
+"""Simulated-world speed: physics step, one render, one press–drag action, a whole 8-step mWORD
+trial, one mesh-oracle planning step, task builds.
 
-Targets (issue "simulated world"): one action ≤ 1.5 s wall, one render ≤ 30 ms, on this machine.
-The sim-time / wall-time ratio says how much faster (> 1) or slower than real time physics runs.
+Targets (issue 13): render ≤ 15 ms per 720² frame, one action ≤ 1.5 s wall, an 8-step trial
+≤ 20 s wall, on this machine. The sim-time / wall-time ratio says how much faster (> 1) or slower
+than real time physics runs. The model before issue 13 (main at 24c5a98, same machine):
+step 4.3 ms, render 8.7 ms, action 0.80 s, build easy 3.3 s / hard 4.8 s.
 
     python bench/sim.py [--actions 6]
 """
@@ -28,6 +31,7 @@ from robot.protocols import TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
+from robot.sim.oracle import MeshOracle
 from robot.sim.tasks import build_task
 
 
@@ -39,7 +43,7 @@ def timed(function) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--actions", type=int, default=6)
+    parser.add_argument("--actions", type=int, default=8)
     args = parser.parse_args()
 
     build_s = timed(lambda: SimWorld())
@@ -65,11 +69,12 @@ def main() -> None:
     for _ in range(30):  # the camera re-renders only after a change, so advance one step first
         world.simulate(config.timestep)
         renders.append(timed(camera.read))
-    print(f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 30 ms")
+    print(f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 15 ms")
 
+    start_state = world.get_state()
     walls, sims = [], []
-    for seed in range(args.actions):
-        build_task(world, "easy", seed)
+    trial_start = time.perf_counter()
+    for step in range(args.actions):
         frame = camera.read()
         result = analyze(frame.image)
         start, end = pixels_to_plane(frame.intrinsics, frame.base_T_cam,
@@ -79,13 +84,20 @@ def main() -> None:
             report = robot.push(np.array([start[0], start[1], config.table.finger_center_z]),
                                 delta / np.linalg.norm(delta), float(np.linalg.norm(delta)))
         except TargetRefused as refusal:
-            print(f"  seed {seed}: refused ({refusal})")
+            print(f"  step {step}: refused ({refusal})")
             continue
         walls.append(report.duration_s)
         sims.append(report.sim_time_s or 0.0)
+    trial_s = time.perf_counter() - trial_start
     wall, sim = statistics.median(walls), statistics.median(sims)
     print(f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
           f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall")
+    print(f"whole {args.actions}-step mWORD trial (render + analyze + push): {trial_s:6.2f} s wall  target <= 20 s")
+
+    world.set_state(start_state)
+    oracle = MeshOracle(config)
+    plans = [timed(lambda: oracle.plan(world)) for _ in range(2)]
+    print(f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {statistics.median(plans):6.2f} s wall per step")
     camera.close()
 
 

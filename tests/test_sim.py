@@ -11,10 +11,13 @@ import pytest
 from perception import analyze
 from robot.geometry import pixels_to_plane, project_points
 from robot.protocols import Camera, Robot, TargetRefused
-from robot.sim import SimWorld
+from robot.sim import SimWorld, mesh
 from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
-from robot.sim.tasks import build_task, cache_path, edge_vertices, load_task
+from robot.sim.tasks import cache_path, load_task
+
+
+EASY, HARD = ("easy", 5), ("hard", 5)  # the states every test here shares (built once per run)
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +26,13 @@ def sim():
     camera = SimCamera(world)
     yield world, camera, SimRobot(world)
     camera.close()
+
+
+@pytest.fixture(scope="module")
+def easy_state(sim):
+    world = sim[0]
+    load_task(world, *EASY)
+    return world.get_state()
 
 
 def coverage(camera: SimCamera) -> float:
@@ -50,28 +60,36 @@ def test_the_sim_is_a_camera_and_a_robot(sim):
     assert frame.image.shape == (720, 720, 3) and frame.image.dtype == np.uint8
 
 
-def test_same_seed_gives_the_same_cloth_and_image_bit_for_bit(sim):
+def test_the_same_state_renders_the_same_image_bit_for_bit(sim, easy_state):
     world, camera, _ = sim
-    build_task(world, "easy", 7)
-    first_vertices, first_image = world.cloth_vertices(), camera.read().image
-    build_task(world, "hard", 8)
-    build_task(world, "easy", 7)
-    assert np.array_equal(world.cloth_vertices(), first_vertices)
-    assert np.array_equal(camera.read().image, first_image)
-    build_task(world, "easy", 9)
-    assert not np.allclose(world.cloth_vertices(), first_vertices)
+    load_task(world, *EASY)
+    first = camera.read().image
+    load_task(world, *HARD)
+    other = camera.read().image
+    load_task(world, *EASY)
+    assert np.array_equal(camera.read().image, first)
+    assert not np.array_equal(other, first)
 
 
-def test_a_cached_task_restores_the_built_state(sim):
+def test_a_cached_task_restores_the_built_state(sim, easy_state):
     world, camera, _ = sim
-    assert load_task(world, "easy", 3) is False
-    built = world.cloth_vertices()
-    image = camera.read().image
-    assert cache_path(world, "easy", 3).is_file()
+    assert cache_path(world, *EASY).is_file()
     world.reset_flat()
-    assert load_task(world, "easy", 3) is True
-    assert np.array_equal(world.cloth_vertices(), built)
-    assert np.array_equal(camera.read().image, image)
+    assert load_task(world, *EASY) is True
+    assert np.array_equal(world.get_state(), easy_state)
+
+
+def test_a_broken_cache_file_is_rebuilt_not_loaded(sim):
+    world, _, _ = sim
+    load_task(world, "flat", 0)
+    built = world.get_state()
+    path = cache_path(world, "flat", 0)
+    for broken in (np.full_like(built, np.nan), built[:-5]):
+        np.save(path, broken)
+        world.teleport_finger((0.5, 0.0, 0.2))
+        assert load_task(world, "flat", 0) is False
+        assert np.array_equal(world.cloth_vertices(), SimWorld().cloth_vertices())
+        assert np.array_equal(np.load(path), world.get_state())
 
 
 def test_the_flat_reference_covers_the_whole_cloth(sim):
@@ -83,10 +101,9 @@ def test_the_flat_reference_covers_the_whole_cloth(sim):
     assert coverage(camera) == pytest.approx(expected, rel=0.03)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, seed):
+def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, easy_state):
     world, camera, robot = sim
-    load_task(world, "easy", seed)
+    world.set_state(easy_state)
     state = world.get_state()
     point, direction, distance, before = mword_push(world, camera)
     robot.push(point, direction, distance)
@@ -98,21 +115,24 @@ def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, seed):
     assert after_bad < before
 
 
-def test_creases_persist_instead_of_springing_flat(sim):
+def test_creases_persist_instead_of_springing_flat(sim, easy_state):
     world, camera, _ = sim
-    load_task(world, "easy", 0)
-    crumpled = coverage(camera)
+    world.set_state(easy_state)
+    flat = mesh.top_coverage(SimWorld().cloth_vertices(), mesh.triangles(world.model), world.config.cloth_center)
+    triangles, center = mesh.triangles(world.model), world.config.cloth_center
+    crumpled = mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat
     heights = world.cloth_vertices()[:, 2]
-    world.simulate(2.0)
-    assert coverage(camera) == pytest.approx(crumpled, abs=0.01)
-    assert world.cloth_vertices()[:, 2].max() > 0.5 * heights.max()
+    world.simulate(5.0)
+    assert mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat == pytest.approx(crumpled, abs=0.005)
+    assert world.cloth_vertices()[:, 2].max() > 0.8 * heights.max()
 
 
-def test_twenty_random_actions_do_not_explode(sim):
+def test_twenty_random_actions_keep_the_cloth_whole_and_the_finger_on_the_table(sim, easy_state):
     world, camera, robot = sim
-    load_task(world, "easy", 4)
+    world.set_state(easy_state)
     rng = np.random.default_rng(0)
     done = 0
+    triangles, edges = mesh.triangles(world.model), mesh.edges(world.model)
     for _ in range(20):
         vertices = world.cloth_vertices()
         point = vertices[rng.integers(len(vertices))].copy()
@@ -128,7 +148,9 @@ def test_twenty_random_actions_do_not_explode(sim):
         assert np.all(np.isfinite(vertices))
         assert vertices[:, 2].min() > -0.01 and vertices[:, 2].max() < 0.3
         assert np.all(np.abs(vertices[:, :2] - world.config.cloth_center) < 0.6)
+        assert world.last_lowest_z > world.config.finger_radius - 0.002, "the finger sank into the table"
     assert done >= 10
+    assert mesh.pierced_triangles(world.cloth_vertices(), triangles, edges) == 0
 
 
 @pytest.mark.parametrize(
@@ -141,18 +163,18 @@ def test_twenty_random_actions_do_not_explode(sim):
         ((0.5, 0.0, 0.023), (1.0, 0.0), -0.05, "positive"),
     ],
 )
-def test_refused_targets_move_nothing(sim, point, direction, distance, message):
+def test_refused_targets_move_nothing(sim, easy_state, point, direction, distance, message):
     world, _, robot = sim
-    load_task(world, "easy", 0)
+    world.set_state(easy_state)
     before = world.get_state()
     with pytest.raises(TargetRefused, match=message):
         robot.push(np.array(point), np.array(direction), distance)
     assert np.array_equal(world.get_state(), before)
 
 
-def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim):
+def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim, easy_state):
     world, camera, robot = sim
-    load_task(world, "easy", 0)
+    world.set_state(easy_state)
     point, direction, _, _ = mword_push(world, camera)
     timer = threading.Timer(0.25, robot.stop)
     timer.start()
@@ -188,24 +210,16 @@ def test_pixel_to_world_to_pixel_in_the_sim_camera(sim):
         world.teleport_finger(world.config.home)
 
 
-def test_the_hard_task_has_a_folded_corner(sim):
+def test_the_hard_task_has_a_corner_folded_over_the_cloth(sim, easy_state):
     world, camera, _ = sim
-    easy, hard = [], []
-    for seed in range(3):
-        load_task(world, "easy", seed)
-        easy.append(coverage(camera))
-        load_task(world, "hard", seed)
-        hard.append(coverage(camera))
-        vertices = world.cloth_vertices()[:, :2]
-        outline = vertices[edge_vertices(world.config.grid)]
-        corners = vertices[list(world.config.corner_vertices)]
-        # a folded corner lies over the cloth: far from every other outline vertex's ring
-        inside = [np.linalg.norm(corner - vertices.mean(0)) < np.linalg.norm(outline - vertices.mean(0), axis=1).max() * 0.6
-                  for corner in corners]
-        assert any(inside), f"seed {seed}: no corner lies over the cloth"
-    assert np.mean(hard) < np.mean(easy)
-    load_task(world, "flat", 0)
-    assert max(hard) < coverage(camera)
+    load_task(world, *HARD)
+    vertices = world.cloth_vertices()
+    hard = coverage(camera)
+    corners = vertices[list(world.config.corner_vertices), :2]
+    middle = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
+    assert np.min(np.linalg.norm(corners - middle, axis=1)) < 0.12, "no corner lies over the cloth"
+    world.set_state(easy_state)
+    assert hard < coverage(camera) - 0.02
 
 
 def test_missing_gl_names_the_debian_packages():

@@ -33,8 +33,8 @@ TASKS: tuple[TaskName, ...] = ("flat", "easy", "hard")
 BUILDER_VERSION = 2
 CRUMPLE_PUSHES = (10, 17)  # [low, high) short inward pushes per crumpled state
 ATTEMPTS = 30  # pushes drawn at most per state (easy undoes those that fold the cloth over)
-MAX_FLIPPED = 0.015  # easy: share of triangles upside down a push may leave
-MAX_RIDGE = 0.025  # m, easy: highest vertex a push may leave
+MAX_FLIPPED = 0.015  # share of triangles the crumpling may turn upside down
+MAX_RIDGE = 0.025  # m: highest vertex the crumpling may leave
 SETTLE_S = 1.5  # s the crumpled cloth rests before it is saved (it stops moving in ~1 s)
 
 
@@ -50,20 +50,24 @@ def edge_vertices(grid: int) -> np.ndarray:
     return np.flatnonzero((ix == 0) | (iy == 0) | (ix == grid - 1) | (iy == grid - 1))
 
 
-def crumple(world: SimWorld, rng: np.random.Generator, limits: bool) -> list[Push]:
+def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
     """Many short inward pushes (`CRUMPLE_PUSHES`), each planned on the cloth as it lies after
     the previous ones: start 2–4 cm inside a random outline vertex, head for the cloth's
     centroid ± 25°, 2–3.5 cm long. Short compressions make low ridges and buckles.
 
-    With `limits` (the easy task) a push that leaves more than `MAX_FLIPPED` of the triangles
-    upside down or a ridge higher than `MAX_RIDGE` is undone and another drawn (at most
-    `ATTEMPTS` draws in all), as a person making "wrinkles only" would smooth a fold-over out.
+    A push that turns more than `MAX_FLIPPED` of the triangles upside down (beyond those a hard
+    task's fold already flipped) or raises a ridge above `MAX_RIDGE` (or above the fold) is
+    undone and another drawn (at most `ATTEMPTS` draws in all), as a person making "wrinkles
+    only" would smooth a fold-over out.
     """
     outline = edge_vertices(world.config.grid)
     tris = mesh.triangles(world.model)
     rest = np.array([world.config.rest_position(v) for v in range(world.config.grid**2)])
     pushes: list[Push] = []
     wanted = int(rng.integers(*CRUMPLE_PUSHES))
+    vertices = world.cloth_vertices()
+    max_flipped = mesh.flipped_fraction(vertices, rest, tris) + MAX_FLIPPED
+    max_ridge = max(MAX_RIDGE, float(vertices[:, 2].max()))
     for _ in range(ATTEMPTS):
         if len(pushes) == wanted:
             break
@@ -79,9 +83,7 @@ def crumple(world: SimWorld, rng: np.random.Generator, limits: bool) -> list[Pus
         before = world.get_state()
         world.press_drag_lift(np.array(push.start), np.array(push.end), honour_stop=False)
         after = world.cloth_vertices()
-        if limits and (
-            mesh.flipped_fraction(after, rest, tris) > MAX_FLIPPED or after[:, 2].max() > MAX_RIDGE
-        ):
+        if mesh.flipped_fraction(after, rest, tris) > max_flipped or after[:, 2].max() > max_ridge:
             world.set_state(before)
             continue
         pushes.append(push)
@@ -127,7 +129,7 @@ def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
         landing = corner_xy + (center - corner_xy) * float(rng.uniform(0.9, 1.1))
         world.fold_corner(corner, landing)
         iron_flap(world, corner_xy, landing)
-    crumple(world, rng, limits=task == "easy")
+    crumple(world, rng)
     world.simulate(SETTLE_S)
     centre(world)
     world.check_sane()
@@ -165,10 +167,7 @@ def load_task(world: SimWorld, task: TaskName, seed: int, use_cache: bool = True
     path = cache_path(world, task, seed)
     if use_cache and path.is_file():
         try:
-            state = np.load(path)
-            if task != "flat":
-                check_state(world, state)
-            world.set_state(state)
+            check_state(world, np.load(path))
             return True
         except (ValueError, OSError):
             path.unlink(missing_ok=True)  # a stale, truncated or broken cache file: rebuild it

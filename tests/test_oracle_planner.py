@@ -1,0 +1,46 @@
+"""The mesh oracle plans on a private copy of the world and flattens an easy task."""
+
+import numpy as np
+
+from robot.sim import SimWorld, mesh
+from robot.sim.oracle import MeshOracle, rigid_fit
+from robot.sim.tasks import load_task
+
+SEED = 5
+
+
+def test_rigid_fit_recovers_a_rotation_and_shift():
+    rng = np.random.default_rng(0)
+    source = rng.normal(size=(50, 2))
+    angle = 0.7
+    rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    target = source @ rotation.T + [0.3, -0.1]
+    assert np.allclose(rigid_fit(source, target), target)
+
+
+def test_the_oracle_flattens_an_easy_task_without_touching_the_live_world():
+    world = SimWorld()
+    load_task(world, "easy", SEED)
+    triangles, center = mesh.triangles(world.model), world.config.cloth_center
+    flat = mesh.top_coverage(SimWorld().cloth_vertices(), triangles, center)
+    oracle = MeshOracle(world.config, candidates=4)
+    initial = mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat
+    relative = initial
+    for step in range(8):
+        before = world.get_state()
+        start, end = oracle.plan(world)
+        assert np.array_equal(world.get_state(), before), "planning moved the live cloth"
+        world.press_drag_lift(start, end)
+        world.simulate(0.2)
+        relative = mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat
+        if relative > 0.99:
+            break
+    assert initial < 0.95 and relative > 0.97
+
+
+def test_the_oracle_only_proposes_allowed_pushes():
+    world = SimWorld()
+    load_task(world, "easy", SEED)
+    oracle = MeshOracle(world.config, candidates=4)
+    start, end = oracle.plan(world, allowed=lambda s, e: e[0] < world.config.cloth_center[0])
+    assert end[0] < world.config.cloth_center[0]
