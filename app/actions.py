@@ -23,15 +23,18 @@ class ActionError(MwordError, ValueError):
 
 @dataclass(frozen=True)
 class PixelAction:
-    """Press at `start` and drag to `end`, both (u, v) pixels; `source` names who decided."""
+    """Press at `start` and drag to `end`, both (u, v) pixels; `source` names who decided, and
+    `frame_index` the camera frame it was planned on (the engine refuses it once the frame changed)."""
 
     start: tuple[float, float]
     end: tuple[float, float]
     source: str
+    frame_index: int | None = None
 
     @classmethod
     def from_clicks(
-        cls, first: tuple[float, float], second: tuple[float, float], distance_px: float, source: str = "human"
+        cls, first: tuple[float, float], second: tuple[float, float], distance_px: float, source: str = "human",
+        frame_index: int | None = None,
     ) -> PixelAction:
         """The thesis's baseline: first click = operation point, direction first → second,
         the fixed stretch distance shared with mWORD."""
@@ -40,14 +43,14 @@ class PixelAction:
         if length < 3.0:
             raise ActionError("the two clicks are at the same place: click the point, then a direction away from it")
         end = np.add(first, delta / length * distance_px)
-        return cls(tuple(map(float, first)), (float(end[0]), float(end[1])), source)
+        return cls((float(first[0]), float(first[1])), (float(end[0]), float(end[1])), source, frame_index)
 
     @property
     def length_px(self) -> float:
         return float(np.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"start": list(self.start), "end": list(self.end), "source": self.source}
+        return {"start": list(self.start), "end": list(self.end), "source": self.source, "frame_index": self.frame_index}
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,11 @@ from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
 from perception.errors import USER_ERRORS
+from robot.image_files import read_image, write_image
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 
 from .actions import ActionError
-from .imageio import read_image, write_image
 
 
 
@@ -40,25 +40,22 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_trial(args: argparse.Namespace) -> int:
-    from .backends import sim_backend
-    from .engine import TrialConfig, TrialEngine, StopRule
-    from .policies import make_policy
+    from robot.sim.rig import open_sim_rig
 
-    if args.backend != "sim":
-        raise ActionError("headless trials run on the simulated world only (--backend sim)")
+    from .engine import StopRule, TrialConfig, TrialEngine
+    from .policies import PolicyContext, make_policy
+
     config = TrialConfig(stop=StopRule(max_steps=args.max_steps))
-    policy = make_policy(args.policy, config.mword, args.seed)
-    backend = sim_backend()
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, config, Path(args.sessions),
-                         backend.tasks)
-    try:
-        engine.start_trial(policy.name, args.task, args.seed, Path(args.out) if args.out else None)
-        engine.run_policy(policy, on_step=lambda r: print(
-            f"step {r['step']}: coverage {r['coverage']:.4f} rC {r['relative_coverage']:.3f}", file=sys.stderr))
-        print(json.dumps(engine.summary()))
-    finally:
-        engine.close()
-        backend.close()
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, config, Path(args.sessions))
+        try:
+            policy = make_policy(args.policy, PolicyContext(config.mword, args.seed, rig))
+            engine.start_trial(policy.name, args.task, args.seed, Path(args.out) if args.out else None)
+            engine.run_policy(policy, on_step=lambda r: print(
+                f"step {r.step}: coverage {r.coverage:.4f} rC {r.relative_coverage:.3f}", file=sys.stderr))
+            print(json.dumps(engine.summary()))
+        finally:
+            engine.close()
     return 0
 
 
@@ -78,22 +75,22 @@ def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     from robot.live import LiveCamera
 
-    from .backends import choose_backend
+    from robot.rig import RigRequest, open_rig
+
     from .console import Console
     from .engine import TrialEngine
 
-    backend = choose_backend(args.backend, args.camera, args.robot_host, lambda line: print(line, file=sys.stderr),
-                             args.robot_config, args.calibration)
-    backend.camera = LiveCamera(backend.camera)
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=Path(args.sessions),
-                         tasks=backend.tasks)
-    if backend.tasks is not None:
-        backend.tasks.load(args.task, args.seed)
+    request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
+    rig = open_rig(request, lambda line: print(line, file=sys.stderr))
+    rig.camera = LiveCamera(rig.camera)
+    engine = TrialEngine(rig, sessions_root=Path(args.sessions))
+    if rig.tasks is not None:
+        rig.tasks.load(args.task, args.seed)
     engine.observe()
-    console = Console(backend, engine, args.host, args.port, args.task, args.seed)
-    print(f"mword console on http://{args.host}:{console.server.get_port()} ({backend.name}); Ctrl-C to stop",
+    console = Console(rig, engine, args.host, args.port, args.task, args.seed)
+    print(f"mword console on http://{args.host}:{console.server.get_port()} ({rig.name}); Ctrl-C to stop",
           file=sys.stderr, flush=True)
-    return _serve_until_interrupted(console.stop, engine.close, backend.close)
+    return _serve_until_interrupted(console.stop, engine.close, rig.close)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -15,6 +15,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import cv2
@@ -29,10 +30,10 @@ from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
 
 from .actions import ActionError, PixelAction
-from .backends import Backend
+from robot.rig import Rig
 from .engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from .pairing import TrialPair
-from .policies import HUMAN, available_policies, make_policy
+from .policies import HUMAN, Policy, PolicyContext, available_policies, make_policy
 
 log = logging.getLogger("mword.console")
 IMAGE_NODE = "/camera"
@@ -80,7 +81,7 @@ class ConsoleState:
 
 
 class Console:
-    def __init__(self, backend: Backend, engine: TrialEngine, host: str, port: int, task: str, seed: int,
+    def __init__(self, backend: Rig, engine: TrialEngine, host: str, port: int, task: str, seed: int,
                  fps: float = 30.0, actor: str = "mword") -> None:
         self.backend, self.engine = backend, engine
         self.live: LiveCamera = engine.camera  # type: ignore[assignment]
@@ -97,6 +98,7 @@ class Console:
         self.click_log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
         self._layer_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self.pair: TrialPair | None = None
+        self._policy_cache: tuple[tuple[str, Path | None], Policy] | None = None
         self._build_scene()
         self._build_gui(task, seed)
         self._update_proposal()
@@ -148,8 +150,8 @@ class Console:
         with gui.add_folder("Trial"):
             self.mode = gui.add_dropdown("Actor", [HUMAN, *self.policies], initial_value=self.state.mode)
             self.mode.on_update(self._guarded(self._set_mode, revert=lambda: setattr(self.mode, "value", self.state.mode)))
-            self.task = gui.add_dropdown("Task", ["easy", "hard"], initial_value=task, visible=self.engine.tasks is not None)
-            self.seed = gui.add_number("Seed", seed, min=0, step=1, visible=self.engine.tasks is not None)
+            self.task = gui.add_dropdown("Task", ["easy", "hard"], initial_value=task, visible=self.engine.rig.tasks is not None)
+            self.seed = gui.add_number("Seed", seed, min=0, step=1, visible=self.engine.rig.tasks is not None)
             config = self.engine.config
             self.stretch = gui.add_number("Stretch (px)", config.stretch_px, min=10.0, max=400.0, step=5.0,
                                           hint="Fixed push distance shared by the human and mWORD")
@@ -157,7 +159,7 @@ class Console:
                                             max=max(50, config.stop.max_steps), step=1)
             self.target_rc = gui.add_number("Stop at rC >", config.stop.target_relative_coverage, min=0.5, max=1.0,
                                             step=0.005)
-            self.capture = gui.add_button("Capture flat reference", visible=self.engine.tasks is None)
+            self.capture = gui.add_button("Capture flat reference", visible=self.engine.rig.tasks is None)
             self.capture.on_click(self._guarded(self._capture_reference))
             self.start = gui.add_button("Start trial (reset / crumple)")
             self.start.on_click(self._guarded(self._start_trial))
@@ -281,11 +283,11 @@ class Console:
         self.engine.config = self._trial_config()
 
         def start() -> None:
-            self.engine.start_trial(mode, task if self.engine.tasks else None, seed if self.engine.tasks else None)
+            self.engine.start_trial(mode, task if self.engine.rig.tasks else None, seed if self.engine.rig.tasks else None)
             with self.lock:
                 self.state.clicks.clear()
                 self._update_proposal()
-            self._report(f"trial started: {mode}" + (f", {task} seed {seed}" if self.engine.tasks else ""))
+            self._report(f"trial started: {mode}" + (f", {task} seed {seed}" if self.engine.rig.tasks else ""))
 
         self._submit(start, event.client)
 
@@ -353,13 +355,14 @@ class Console:
         with self.lock:
             self.state.clicks.clear()
             self._update_proposal()
-        metres = record["action"]["metres"]
+        assert record.action is not None
+        metres = record.action["metres"]
         shortened = (f" (push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm"
                      " to stay in reach)" if metres["distance"] < metres["requested_distance"] else "")
-        self._report(f"step {record['step']}: coverage {record['coverage']:.4f}{shortened}")
+        self._report(f"step {record.step}: coverage {record.coverage:.4f}{shortened}")
 
     def _auto_run(self) -> None:
-        policy = make_policy(self.state.mode, self.engine.config.mword)
+        policy = self._policy()
         reason = self.engine.run_policy(
             policy, should_continue=lambda: self.state.auto_run,
             on_step=lambda record: (self._update_proposal(), self._refresh_status()),
@@ -376,9 +379,20 @@ class Console:
             if self.state.mode == HUMAN or self.engine.last is None or self.engine.last.result is None:
                 return
             try:
-                self.state.proposal = self.engine.propose(make_policy(self.state.mode, self.engine.config.mword))
+                self.state.proposal = self.engine.propose(self._policy())
             except ActionError as error:
                 self.state.message = str(error)
+
+    def _policy(self) -> Policy:
+        """The chosen policy for the running trial, built once per trial and actor (a random
+        policy keeps its generator, seeded by the trial's seed)."""
+        trial = self.engine.trial
+        key = (self.state.mode, trial.folder if trial is not None else None)
+        if self._policy_cache is None or self._policy_cache[0] != key:
+            seed = trial.seed if trial is not None and trial.seed is not None else 0
+            context = PolicyContext(self.engine.config.mword, seed, self.backend)
+            self._policy_cache = (key, make_policy(self.state.mode, context))
+        return self._policy_cache[1]
 
     def _report(self, message: str) -> None:
         with self.lock:
@@ -438,7 +452,7 @@ class Console:
         self.engine.config = self._trial_config()
         if self.pair is None or self.pair.done:
             first, second = (part.strip() for part in self.pair_order.value.split("→"))
-            tasks = self.engine.tasks is not None
+            tasks = self.engine.rig.tasks is not None
             self.pair = TrialPair(self.engine, self.task.value if tasks else None,
                                   int(self.seed.value) if tasks else None, (first, second))
 

@@ -1,30 +1,33 @@
 """The trial engine: observe → analyze → decide → act → log → stop rule.
 
-The console and the headless `mword trial` drive this same object, so a trial means the same
-thing in both. It is thread-safe: one action at a time (a second one while the robot moves is
-refused, not queued), and every completed step is on disk before `execute` returns.
+The console and the headless runner drive this same object, so a trial means the same thing in
+both. It is thread-safe: one action at a time (a second one while the robot moves is refused, not
+queued), a plan made on an older camera frame is refused rather than replayed, and every completed
+step is on disk before `execute` returns. Starting a trial is all-or-nothing: the previous trial is
+closed first, and a start that fails leaves no trial open (so nothing can be logged into a trial
+whose world was reset under it).
 """
 
 from __future__ import annotations
 
-from perception.errors import MwordError
 import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from perception import MwordConfig, MwordResult, NoClothError, analyze
-from robot.geometry import TableGeometry
-from robot.protocols import Camera, Frame, PushReport, Robot, RobotFault, TargetRefused
+from perception.errors import MwordError
+from robot.protocols import Camera, PushReport, RobotFault, TargetRefused
+from robot.rig import Rig
 from robot.workspace import longest_allowed_push
 
 from .actions import ActionError, PixelAction, WorldAction, to_world
-from .policies import Policy
-from .session import SessionWriter, new_session_id, now_iso
+from .policies import Observation, Policy
+from .session import SessionWriter, StepRecord, new_session_id, now_iso
 
 
 class EngineBusy(MwordError, RuntimeError):
@@ -60,20 +63,6 @@ class TrialConfig:
         return self.mword.stretch.fixed_px
 
 
-class TaskControl(Protocol):
-    """What a simulated world adds: putting the cloth into a task's state (None on hardware)."""
-
-    def load(self, task: str, seed: int) -> None: ...
-
-
-@dataclass
-class Observation:
-    frame: Frame
-    result: MwordResult | None
-    coverage: float
-    problem: str | None = None
-
-
 @dataclass
 class TrialState:
     policy: str
@@ -81,6 +70,7 @@ class TrialState:
     seed: int | None
     folder: Path
     coverages: list[float] = field(default_factory=list)
+    actors: list[str] = field(default_factory=list)
     stop_reason: str | None = None
 
     @property
@@ -102,19 +92,14 @@ def mword_summary(result: MwordResult | None) -> dict[str, Any] | None:
     }
 
 
+def normalized_improvement(coverage: float, initial: float, reference: float) -> float | None:
+    """SoftGym's (c − c0) / (c_flat − c0); None when the cloth started flat."""
+    return (coverage - initial) / (reference - initial) if reference - initial > 1e-9 else None
+
+
 class TrialEngine:
-    def __init__(
-        self,
-        camera: Camera,
-        robot: Robot,
-        table: TableGeometry,
-        backend: str,
-        config: TrialConfig = TrialConfig(),
-        sessions_root: Path = Path("sessions"),
-        tasks: TaskControl | None = None,
-    ) -> None:
-        self.camera, self.robot, self.table, self.backend = camera, robot, table, backend
-        self.config, self.sessions_root, self.tasks = config, Path(sessions_root), tasks
+    def __init__(self, rig: Rig, config: TrialConfig = TrialConfig(), sessions_root: Path = Path("sessions")) -> None:
+        self.rig, self.config, self.sessions_root = rig, config, Path(sessions_root)
         self.reference_coverage: float | None = None
         self.trial: TrialState | None = None
         self.last: Observation | None = None
@@ -122,9 +107,13 @@ class TrialEngine:
         self._action_lock = threading.Lock()
         self._state_lock = threading.RLock()
 
+    @property
+    def camera(self) -> Camera:
+        return self.rig.camera
+
     # --- observing ---------------------------------------------------------------------------
     def observe(self) -> Observation:
-        frame = self.camera.read()
+        frame = self.rig.camera.read()
         try:
             result = analyze(frame.image, self.config.mword)
             observation = Observation(frame, result, result.coverage)
@@ -139,82 +128,113 @@ class TrialEngine:
 
     def capture_reference(self) -> float:
         """Measure the flat cloth (the thesis's IC). In sim the flat cloth is loaded first."""
-        with self._action_lock:
-            if self.tasks is not None:
-                self.tasks.load("flat", 0)
-            observation = self.observe()
-            if observation.result is None:
-                raise ActionError(f"cannot capture the flat reference: {observation.problem}")
-            self.reference_coverage = observation.coverage
-            if self._writer is not None:
-                self._writer.update_header(reference_coverage=self.reference_coverage)
-            return self.reference_coverage
+        with self._claim():
+            return self._capture_reference()
+
+    def _capture_reference(self) -> float:
+        if self.rig.tasks is not None:
+            self.rig.tasks.load("flat", 0)
+        observation = self.observe()
+        if observation.result is None:
+            raise ActionError(f"cannot capture the flat reference: {observation.problem}")
+        self.reference_coverage = observation.coverage
+        if self._writer is not None:
+            self._writer.update_header(reference_coverage=self.reference_coverage)
+        return self.reference_coverage
+
+    def _claim(self) -> _Claim:
+        return _Claim(self._action_lock)
 
     # --- trials ------------------------------------------------------------------------------
     def start_trial(
-        self, policy: str, task: str | None = None, seed: int | None = None, out: Path | None = None
+        self, policy: str, task: str | None = None, seed: int | None = None, out: Path | None = None,
+        pair_id: str | None = None, pair_arm: int | None = None,
     ) -> TrialState:
         """Begin a session: (sim) measure the flat reference and load the task; record step 0."""
-        if self.tasks is not None:
-            if task is None or seed is None:
-                raise ActionError("a simulated trial needs a task and a seed")
-            self.capture_reference()
-            with self._action_lock:
-                self.tasks.load(task, seed)
-        if self.reference_coverage is None:
-            raise ActionError("capture the flat reference first: flatten the cloth by hand, then 'Capture flat'")
-        with self._action_lock:
-            self.close()
+        with self._claim():
+            if self.rig.robot.estopped():
+                raise ActionError("the e-stop is engaged: release it before starting a trial")
+            self._end_trial("ended: a new trial was started")
+            if self.rig.tasks is not None:
+                if task is None or seed is None:
+                    raise ActionError("a simulated trial needs a task and a seed")
+                self._capture_reference()
+                self.rig.tasks.load(task, seed)
+            if self.reference_coverage is None:
+                raise ActionError("capture the flat reference first: flatten the cloth by hand, then 'Capture flat'")
             folder = Path(out) if out is not None else self.sessions_root / new_session_id(policy)
-            intrinsics = self.camera.intrinsics
-            self._writer = SessionWriter(folder, {
-                "backend": self.backend,
-                "camera": {"intrinsics": intrinsics.to_dict()},
+            writer = SessionWriter(folder, {
+                "backend": self.rig.name,
+                "camera": {"intrinsics": self.rig.camera.intrinsics.to_dict()},
                 "policy": policy,
                 "task": task,
                 "seed": seed,
-                "config": {"mword": self.config.mword.to_dict(), "stop": vars(self.config.stop),
+                "config": {"mword": self.config.mword.to_dict(), "stop": dataclasses.asdict(self.config.stop),
                            "min_push_fraction": self.config.min_push_fraction},
                 "reference_coverage": self.reference_coverage,
+                "pair_id": pair_id,
+                "pair_arm": pair_arm,
             })
-            with self._state_lock:
-                self.trial = TrialState(policy, task, seed, folder)
-            observation = self.observe()
-            self._record(observation, started=now_iso(), action=None, world=None, report=None)
-            return self.trial
+            try:
+                observation = self.observe()
+                trial = TrialState(policy, task, seed, folder)
+                self._writer = writer
+                with self._state_lock:
+                    self.trial = trial
+                self._record(observation, started=now_iso(), action=None, world=None, report=None)
+            except BaseException:
+                with self._state_lock:
+                    self.trial = None
+                self._writer = None
+                writer.discard()
+                raise
+            return trial
 
     def _record(
         self, observation: Observation, started: str, action: PixelAction | None, world: WorldAction | None,
         report: PushReport | None, fault: str | None = None,
-    ) -> dict[str, Any]:
+    ) -> StepRecord:
         assert self.trial is not None and self._writer is not None
         step = len(self.trial.coverages)
         coverage = observation.coverage
         initial = self.trial.coverages[0] if self.trial.coverages else coverage
-        reference = self.reference_coverage or 0.0
-        improvement = (coverage - initial) / (reference - initial) if reference - initial > 1e-9 else None
-        record = {
-            "step": step,
-            "policy": action.source if action else "observation",
-            "started": started,
-            "ended": now_iso(),
-            "coverage": coverage,
-            "relative_coverage": self.relative(coverage),
-            "normalized_improvement": improvement,
-            "action": None if action is None else {"pixels": action.to_dict(), "metres": world.to_dict() if world else None},
-            "robot": None if report is None else {
+        try:
+            frame, frame_error = self._writer.write_frame(step, observation.frame.image), None
+        except OSError as error:  # the push has happened: record the step without its picture
+            frame, frame_error = None, f"frame not written: {error}"
+        record = StepRecord(
+            step=step,
+            policy=action.source if action else "observation",
+            started=started,
+            ended=now_iso(),
+            coverage=coverage,
+            relative_coverage=self.relative(coverage),
+            normalized_improvement=normalized_improvement(coverage, initial, self.reference_coverage or 0.0),
+            action=None if action is None else {"pixels": action.to_dict(),
+                                                "metres": world.to_dict() if world else None},
+            robot=None if report is None else {
                 "message": report.message, "duration_s": report.duration_s, "sim_time_s": report.sim_time_s,
                 "start": list(report.start), "end": list(report.end),
             },
-            "fault": fault,
-            "problem": observation.problem,
-            "mword": mword_summary(observation.result),
-            "frame": self._writer.write_frame(step, observation.frame.image),
-        }
+            fault=fault,
+            problem=observation.problem,
+            estopped=report is not None and report.stopped,
+            mword=mword_summary(observation.result),
+            frame=frame,
+            frame_error=frame_error,
+        )
         self._writer.append_step(record)
         with self._state_lock:
             self.trial.coverages.append(coverage)
-            self.trial.stop_reason = self.config.stop.reason(self.trial.steps, self.relative(coverage))
+            if action is not None and action.source not in self.trial.actors:
+                self.trial.actors.append(action.source)
+                self._writer.update_header(actors=list(self.trial.actors))
+            if record.estopped:
+                self.trial.stop_reason = "e-stop: the push was interrupted; start a new trial"
+            else:
+                self.trial.stop_reason = self.config.stop.reason(self.trial.steps, self.relative(coverage))
+        if self.trial.stop_reason is not None:
+            self._writer.finish(self.outcome())
         return record
 
     # --- acting --------------------------------------------------------------------------------
@@ -222,9 +242,9 @@ class TrialEngine:
         observation = self.last or self.observe()
         if observation.result is None:
             raise ActionError(f"no proposal: {observation.problem}")
-        return policy.decide(observation.frame.image, observation.result)
+        return policy.decide(observation)
 
-    def execute(self, action: PixelAction) -> dict[str, Any]:
+    def execute(self, action: PixelAction) -> StepRecord:
         """Send one action to the robot and record the step. Raises ActionError, EngineBusy,
         robot.protocols.TargetRefused (nothing moved, nothing recorded) or RobotFault (the step
         is recorded with the fault before the error is raised)."""
@@ -236,14 +256,17 @@ class TrialEngine:
             if self.trial.stop_reason:
                 raise ActionError(f"the trial has stopped ({self.trial.stop_reason}); start a new one")
             observation = self.last or self.observe()
-            world = to_world(action, observation.frame, self.table)
+            if action.frame_index is not None and action.frame_index != observation.frame.index:
+                raise ActionError(f"this plan was made on camera frame {action.frame_index}, the cloth has "
+                                  f"changed since (frame {observation.frame.index}): plan again")
+            world = to_world(action, observation.frame, self.rig.table)
             point, direction = np.array(world.point), np.array(world.direction)
-            distance = longest_allowed_push(self.robot.check_push, point, direction, world.distance,
+            distance = longest_allowed_push(self.rig.robot.check_push, point, direction, world.distance,
                                             self.config.min_push_fraction)
             world = dataclasses.replace(world, distance=distance)
             started = now_iso()
             try:
-                report = self.robot.push(point, direction, world.distance)
+                report = self.rig.robot.push(point, direction, world.distance)
             except RobotFault as fault:
                 self._record(self.observe(), started, action, world, None, fault=str(fault))
                 raise
@@ -253,7 +276,7 @@ class TrialEngine:
 
     def run_policy(
         self, policy: Policy, should_continue: Callable[[], bool] = lambda: True,
-        on_step: Callable[[dict[str, Any]], None] | None = None,
+        on_step: Callable[[StepRecord], None] | None = None,
     ) -> str:
         """Let a policy act until the stop rule (or `should_continue` says no). Returns why it stopped.
 
@@ -264,8 +287,7 @@ class TrialEngine:
             try:
                 record = self.execute(self.propose(policy))
             except (TargetRefused, ActionError) as error:
-                with self._state_lock:
-                    self.trial.stop_reason = f"{policy.name} could not act: {error}"
+                self.stop_trial(f"{policy.name} could not act: {error}")
                 break
             if on_step is not None:
                 on_step(record)
@@ -273,24 +295,62 @@ class TrialEngine:
             return "no trial"
         return self.trial.stop_reason or "stopped by the operator"
 
+    def stop_trial(self, reason: str) -> None:
+        """End the running trial with `reason` (recorded in the session's outcome)."""
+        with self._state_lock:
+            if self.trial is None or self.trial.stop_reason is not None:
+                return
+            self.trial.stop_reason = reason
+        if self._writer is not None:
+            self._writer.finish(self.outcome())
+
     @property
     def busy(self) -> bool:
         return self._action_lock.locked()
 
     def summary(self) -> dict[str, Any]:
         assert self.trial is not None
-        coverages = self.trial.coverages
+        return {"session": str(self.trial.folder), **self.outcome()}
+
+    def outcome(self) -> dict[str, Any]:
+        """What session.json's `outcome` holds (DESIGN.md contract 4)."""
+        assert self.trial is not None
+        coverages, reference = self.trial.coverages, self.reference_coverage or 0.0
         return {
-            "session": str(self.trial.folder),
+            "stop_reason": self.trial.stop_reason,
             "steps": self.trial.steps,
             "reference_coverage": self.reference_coverage,
             "initial_coverage": coverages[0],
             "final_coverage": coverages[-1],
             "relative_coverage": self.relative(coverages[-1]),
-            "stop_reason": self.trial.stop_reason,
+            "normalized_improvement": normalized_improvement(coverages[-1], coverages[0], reference),
+            "actors": list(self.trial.actors),
+            "ended": now_iso(),
         }
 
-    def close(self) -> None:
+    def _end_trial(self, reason: str) -> None:
+        if self.trial is not None:
+            self.stop_trial(reason)
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+        with self._state_lock:
+            self.trial = None
+
+    def close(self) -> None:
+        """Close the session; a trial still running is recorded as ended by the operator."""
+        self._end_trial("stopped by the operator before the stop rule")
+
+
+class _Claim:
+    """The action lock taken without waiting: a second action while one runs is refused, not queued."""
+
+    def __init__(self, lock: threading.Lock) -> None:
+        self.lock = lock
+
+    def __enter__(self) -> None:
+        if not self.lock.acquire(blocking=False):
+            raise EngineBusy("the robot is moving: wait for the current step to finish")
+
+    def __exit__(self, *exc: object) -> None:
+        self.lock.release()

@@ -54,23 +54,23 @@ def parse_seeds(text: str) -> list[int]:
 
 def run_trial(policy: str, task: str, seed: int, max_steps: int, out: str) -> TrialResult:
     """One headless trial in this process (the pool's unit of work)."""
-    import robot  # noqa: F401  (picks MUJOCO_GL before mujoco loads)
+    import robot.sim  # noqa: F401  (its package chooses MUJOCO_GL before mujoco loads)
 
-    from .backends import sim_backend
+    from robot.sim.rig import open_sim_rig
+
     from .engine import StopRule, TrialConfig, TrialEngine
-    from .policies import make_policy
+    from .policies import PolicyContext, make_policy
 
     config = TrialConfig(stop=StopRule(max_steps=max_steps))
-    backend = sim_backend()
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, config, tasks=backend.tasks)
-    try:
-        engine.start_trial(policy, task, seed, Path(out))
-        engine.run_policy(make_policy(policy, config.mword, seed))
-        summary = engine.summary()
-        return result_from_session(Path(out), summary["stop_reason"] or "")
-    finally:
-        engine.close()
-        backend.close()
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, config)
+        try:
+            engine.start_trial(policy, task, seed, Path(out))
+            engine.run_policy(make_policy(policy, PolicyContext(config.mword, seed, rig)))
+            summary = engine.summary()
+            return result_from_session(Path(out), summary["stop_reason"] or "")
+        finally:
+            engine.close()
 
 
 def result_from_session(folder: Path, stop_reason: str = "") -> TrialResult:

@@ -18,7 +18,9 @@ import cv2
 import numpy as np
 
 from perception import MwordConfig, OverlayLayers, PerceptionError, analyze, draw_overlay
+from perception.errors import ConfigError
 from perception.overlay import draw_arrow
+from robot.image_files import read_image
 
 from .session import Session, SessionError, load_session
 
@@ -34,29 +36,30 @@ class ReplayStep:
 def session_config(session: Session) -> MwordConfig:
     try:
         return MwordConfig.from_dict(session.header.get("config", {}).get("mword", {}))
-    except (PerceptionError, TypeError, KeyError):
+    except ConfigError:
         return MwordConfig()
 
 
 def render_step(session: Session, index: int, config: MwordConfig, layers: OverlayLayers = OverlayLayers(action=False)) -> ReplayStep:
     step = session.steps[index]
-    image = cv2.imread(str(session.frame_path(step)))
-    if image is None:
-        raise SessionError(f"{session.frame_path(step)}: frame missing or unreadable")
+    path = session.frame_path(step)
+    if path is None:
+        raise SessionError(f"{session.folder}: the frame of step {step.step} is missing or unreadable")
+    image = read_image(path, cv2.IMREAD_COLOR)
     try:
         image = draw_overlay(image, analyze(image, config), layers)
     except PerceptionError:
         pass  # no cloth in view: show the frame as it was
-    taken = session.steps[index + 1]["action"] if index + 1 < len(session.steps) else None
+    taken = session.steps[index + 1].pixels if index + 1 < len(session.steps) else None
     if taken:
-        start, end = taken["pixels"]["start"], taken["pixels"]["end"]
+        start, end = taken
         draw_arrow(image, start, end, ACTION_COLOUR, 3)
         cv2.circle(image, (int(start[0]), int(start[1])), 8, ACTION_COLOUR, -1, cv2.LINE_AA)
-    relative = step.get("relative_coverage")
-    text = (f"step {step['step']} of {len(session.steps) - 1} · coverage {step['coverage']:.4f}"
+    relative = step.relative_coverage
+    text = (f"step {step.step} of {len(session.steps) - 1} · coverage {step.coverage:.4f}"
             + (f" · rC {relative:.3f}" if relative is not None else ""))
     if taken:
-        text += f" · next: {session.steps[index + 1]['policy']} push from ({start[0]:.0f}, {start[1]:.0f})"
+        text += f" · next: {session.steps[index + 1].policy} push from ({start[0]:.0f}, {start[1]:.0f})"
     return ReplayStep(image, text)
 
 
@@ -106,7 +109,7 @@ class ReplayViewer:
 
     @staticmethod
     def _relatives(session: Session, length: int) -> np.ndarray:
-        values = [s.get("relative_coverage") or 0.0 for s in session.steps]
+        values = [s.relative_coverage or 0.0 for s in session.steps]
         return np.array(values + [values[-1]] * (length - len(values)), float)
 
     def _top_down(self, client) -> None:
@@ -143,7 +146,7 @@ def export_html(folders: list[Path], out: Path) -> Path:
     for session in sessions:
         config = session_config(session)
         steps = [render_step(session, i, config) for i in range(len(session.steps))]
-        relatives = [s.get("relative_coverage") or 0.0 for s in session.steps]
+        relatives = [s.relative_coverage or 0.0 for s in session.steps]
         columns.append({"title": session_title(session), "frames": [_jpeg_data_uri(s.image) for s in steps],
                         "captions": [s.text for s in steps], "relatives": relatives})
     longest = max(len(c["frames"]) for c in columns)

@@ -25,16 +25,19 @@ from pathlib import Path
 if not __package__:  # run as a script: keep bench/ from shadowing the project's packages
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import robot  # noqa: F401  (first: picks MUJOCO_GL before mujoco loads)
+from robot.sim.gl import choose_gl_backend
+
+choose_gl_backend()  # before mujoco is imported: it reads MUJOCO_GL once
 
 import cv2
 import numpy as np
 from playwright.sync_api import sync_playwright
 
-from app.backends import Backend, sim_backend
 from app.console import Console
 from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.protocols import TargetRefused
+from robot.rig import Rig
+from robot.sim.rig import open_sim_rig
 from robot.folder_camera import FolderCamera
 from robot.live import LiveCamera
 from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
@@ -76,7 +79,7 @@ def measure_fps(pages, counters, seconds: float) -> list[float]:
 
 def keep_pushing(backend, moving: threading.Event) -> None:
     """Random pushes on the cloth, one after another, so every camera frame differs."""
-    world, rng = backend.tasks.world, np.random.default_rng(0)
+    world, rng = backend.world, np.random.default_rng(0)
     while moving.is_set():
         point = world.cloth_vertices()[rng.integers(world.config.grid ** 2)].copy()
         point[2] = backend.table.finger_center_z
@@ -89,7 +92,7 @@ def keep_pushing(backend, moving: threading.Event) -> None:
 
 def record_frames(folder: Path, count: int) -> None:
     """Frames of the simulated cloth while a push runs: every one differs from the last."""
-    backend = sim_backend()
+    backend = open_sim_rig()
     backend.tasks.load("easy", 0)
     moving = threading.Event()
     moving.set()
@@ -103,9 +106,8 @@ def record_frames(folder: Path, count: int) -> None:
     backend.close()
 
 
-def measure(backend: Backend, sessions: Path, seconds: float, clicks: int, moving_world: bool):
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                         TrialConfig(stop=StopRule(max_steps=10_000)), sessions, backend.tasks)
+def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_world: bool):
+    engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=10_000)), sessions)
     if backend.tasks is None:
         engine.capture_reference()  # a recorded camera: its first frame stands in for the flat cloth
     engine.start_trial("human", "easy" if backend.tasks else None, 0 if backend.tasks else None)
@@ -159,10 +161,10 @@ def main() -> None:
         frames = Path(temporary) / "frames"
         frames.mkdir()
         record_frames(frames, 60)
-        sim = sim_backend()
-        recorded = Backend("recorded", LiveCamera(FolderCamera(frames, fps=30)), sim.robot, sim.table)
+        sim = open_sim_rig()
+        recorded = Rig("recorded", LiveCamera(FolderCamera(frames, fps=30)), sim.robot, sim.table)
         rows.append(("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False)))
-        live = sim_backend()
+        live = open_sim_rig()
         live.camera = LiveCamera(live.camera)
         rows.append(("live sim (physics + render)", *measure(live, Path(temporary), args.seconds, args.clicks, True)))
     print("720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), 2 cores")

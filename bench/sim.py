@@ -17,7 +17,9 @@ from pathlib import Path
 if not __package__:  # run as a script: keep bench/ from shadowing the project's packages
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import robot  # noqa: F401  (first: picks MUJOCO_GL before mujoco loads)
+from robot.sim.gl import choose_gl_backend
+
+choose_gl_backend()  # before mujoco is imported: it reads MUJOCO_GL once
 
 import mujoco
 import numpy as np

@@ -25,6 +25,10 @@ import numpy as np
 from .errors import PerceptionError
 
 
+MAX_ORIENTATIONS = 64  # the bank is one inverse DFT per orientation: more only costs time
+MAX_KSIZE = 255
+
+
 @dataclass(frozen=True)
 class GaborConfig:
     """Gabor bank parameters in full-resolution pixels (OpenCV's names and meaning).
@@ -43,10 +47,11 @@ class GaborConfig:
     min_analysis_wavelength_px: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.orientations < 2:
-            raise PerceptionError(f"need at least 2 Gabor orientations, got {self.orientations}")
-        if self.ksize < 3:
-            raise PerceptionError(f"Gabor ksize must be at least 3 pixels, got {self.ksize}")
+        if not 2 <= self.orientations <= MAX_ORIENTATIONS:
+            raise PerceptionError(f"Gabor orientations must be 2 to {MAX_ORIENTATIONS} (8–16 is usual), "
+                                  f"got {self.orientations}")
+        if not 3 <= self.ksize <= MAX_KSIZE:
+            raise PerceptionError(f"Gabor ksize must be 3 to {MAX_KSIZE} pixels, got {self.ksize}")
         if self.sigma <= 0 or self.wavelength <= 0 or self.gamma <= 0:
             raise PerceptionError(
                 f"Gabor sigma, wavelength and gamma must be positive, got "

@@ -17,12 +17,14 @@ import cv2
 import numpy as np
 
 from .errors import NoClothError, PerceptionError
+from .strict import convert
 from .gabor import GaborConfig, orientation_amplitudes
 from .image import as_bgr
 from .operation_point import choose_operation_block
 from .segmentation import AutoSegmentation, HsvBounds, coverage, segment_cloth
 
 MIN_BLOCK_PX = 8
+MAX_GRID = 64  # blocks per side; more would leave blocks of a few pixels on any camera here
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,9 @@ class MwordConfig:
 
     def __post_init__(self) -> None:
         rows, cols = self.grid
-        if rows < 3 or cols < 3:
-            raise PerceptionError(f"the block grid must be at least 3×3 to have neighbours, got {rows}×{cols}")
+        if not (3 <= rows <= MAX_GRID and 3 <= cols <= MAX_GRID):
+            raise PerceptionError(f"the block grid must be 3×3 to {MAX_GRID}×{MAX_GRID} blocks (3×3 to have "
+                                  f"neighbours), got {rows}×{cols}")
 
     @property
     def margin_px(self) -> float:
@@ -88,21 +91,9 @@ class MwordConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> MwordConfig:
-        """Inverse of `to_dict`, for config files; unknown keys are an error, not ignored."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise PerceptionError(f"unknown mWORD config keys {sorted(unknown)}; known: {sorted(known)}")
-        nested = {
-            "hsv": lambda d: None if d is None else HsvBounds(tuple(d["lo"]), tuple(d["hi"])),
-            "auto_segmentation": lambda d: AutoSegmentation(**d),
-            "gabor": lambda d: GaborConfig(**d),
-            "stretch": lambda d: StretchConfig(**d),
-            "grid": lambda d: (int(d[0]), int(d[1])),
-        }
-        kwargs = {k: nested[k](v) if k in nested else v for k, v in data.items()}
-        return cls(**kwargs)
+    def from_dict(cls, data: dict[str, Any], source: str = "mWORD config") -> MwordConfig:
+        """Inverse of `to_dict`, for config files: strict types, unknown keys are an error."""
+        return convert(data, cls, source)
 
 
 @dataclass

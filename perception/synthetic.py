@@ -63,17 +63,3 @@ def cloth_mask(spec: SyntheticCloth) -> np.ndarray:
     mask = np.zeros((height, width), bool)
     mask[y0:y1, x0:x1] = True
     return mask
-
-
-def sample_spec() -> SyntheticCloth:
-    """The sample shipped in static/: two wrinkle patches, one clearly stronger."""
-    return SyntheticCloth(
-        patches=(
-            RidgePatch(center=(450, 270), angle_deg=30, amplitude=0.4),
-            RidgePatch(center=(250, 450), angle_deg=100, amplitude=0.2),
-        )
-    )
-
-
-def blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    return cv2.GaussianBlur(image, (0, 0), sigma)

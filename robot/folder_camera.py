@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from .geometry import CameraIntrinsics, look_down_pose
+from .image_files import ImageFileError, read_image
 from .protocols import DeviceUnavailable, Frame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -42,10 +43,10 @@ class FolderCamera:
 
     @staticmethod
     def _load(path: Path) -> np.ndarray:
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if image is None:
-            raise DeviceUnavailable(f"{path} is not a readable image")
-        return image
+        try:
+            return read_image(path, cv2.IMREAD_COLOR)
+        except ImageFileError as error:
+            raise DeviceUnavailable(str(error)) from None
 
     def _find_intrinsics(self, width: int, height: int) -> tuple[CameraIntrinsics, str]:
         calibration = self.folder / "intrinsics.json"

@@ -193,6 +193,7 @@ class FrankaRobot:
                 start=tuple(float(x) for x in plan.waypoints[1]), end=tuple(float(x) for x in plan.waypoints[2]),
                 finger_path=path, duration_s=time.perf_counter() - started,
                 message="stopped by the e-stop" if stopped else "pushed",
+                stopped=stopped,
             )
         finally:
             self._busy.release()
@@ -209,6 +210,9 @@ class FrankaRobot:
     def reset_stop(self) -> None:
         self._stop.clear()
         self.recover()
+
+    def estopped(self) -> bool:
+        return self._stop.is_set()
 
     def recover(self) -> None:
         try:

@@ -12,6 +12,7 @@ then sits one radius above that point. Depth is only ever a check.
 from __future__ import annotations
 
 from perception.errors import MwordError
+from perception.strict import convert
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,10 +54,14 @@ class CameraIntrinsics:
         return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
                 "cx": self.cx, "cy": self.cy, "distortion": list(self.distortion)}
 
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or not (self.fx > 0 and self.fy > 0):
+            raise GeometryError(f"camera intrinsics need a positive image size and focal length, got "
+                                f"{self.width}×{self.height} px, fx={self.fx} fy={self.fy}")
+
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> CameraIntrinsics:
-        return cls(int(data["width"]), int(data["height"]), float(data["fx"]), float(data["fy"]),
-                   float(data["cx"]), float(data["cy"]), tuple(float(x) for x in data.get("distortion", ())))
+    def from_dict(cls, data: Any, source: str = "camera intrinsics") -> CameraIntrinsics:
+        return convert(data, cls, source)
 
 
 def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

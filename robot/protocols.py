@@ -62,6 +62,7 @@ class PushReport:
     duration_s: float = 0.0
     sim_time_s: float | None = None
     message: str = ""
+    stopped: bool = False  # the e-stop interrupted the push; `end` is where the finger was then
 
 
 @runtime_checkable
@@ -84,6 +85,10 @@ class Robot(Protocol):
         ...
 
     def reset_stop(self) -> None: ...
+
+    def estopped(self) -> bool:
+        """True while the e-stop is engaged: no push and no trial start until `reset_stop`."""
+        ...
 
     def state(self) -> str:
         """One line for the operator: idle, moving, stopped, fault: …"""

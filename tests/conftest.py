@@ -1,10 +1,14 @@
-"""Shared fixtures. Importing `robot` first picks the headless GL backend before mujoco loads."""
+"""Shared fixtures, and MuJoCo's headless GL backend chosen before any test module imports mujoco."""
 
 import os
 
 import pytest
 
-import robot  # noqa: F401  (side effect: MUJOCO_GL)
+from robot.sim.gl import choose_gl_backend
+
+
+def pytest_configure(config):
+    choose_gl_backend()  # mujoco reads MUJOCO_GL once, at its import
 
 
 @pytest.fixture(scope="session", autouse=True)

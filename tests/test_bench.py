@@ -10,23 +10,21 @@ import cv2
 import numpy as np
 
 from app.actions import PixelAction
-from app.backends import sim_backend
 from app.engine import TrialEngine
+from robot.sim.rig import open_sim_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def record_human_session(root: Path) -> None:
-    backend = sim_backend()
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=root,
-                         tasks=backend.tasks)
-    try:
-        engine.start_trial("human", "easy", 0)
-        result = engine.last.result
-        engine.execute(PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px))
-    finally:
-        engine.close()
-        backend.close()
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, sessions_root=root)
+        try:
+            engine.start_trial("human", "easy", 0)
+            result = engine.last.result
+            engine.execute(PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px))
+        finally:
+            engine.close()
 
 
 def test_a_short_bench_writes_table_csv_and_plot_and_mword_beats_random(tmp_path):

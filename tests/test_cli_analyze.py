@@ -49,3 +49,38 @@ def test_bad_inputs_give_one_clear_line_and_no_traceback(tmp_path):
         assert run.returncode == 2, (args, run.stdout)
         assert message in run.stderr
         assert "Traceback" not in run.stderr
+
+
+def test_hostile_files_and_values_give_one_line_not_a_crash_or_a_hang(tmp_path):
+    """Issue 12: a non-UTF-8 file name segfaulted cv2.imread/imwrite, a PNG declaring 30000² pixels
+    ate gigabytes, `--orientations 20000` hung and `--overlay out.xyz` was a traceback."""
+    import os
+    import struct
+    import zlib
+
+    odd = os.fsencode(str(tmp_path)) + b"/cloth-\xff\xfe.png"
+    with open(odd, "wb") as handle:
+        handle.write(SAMPLE.read_bytes())
+    overlay = os.fsencode(str(tmp_path)) + b"/overlay-\xff.png"
+    run = subprocess.run([sys.executable, "-m", "app.cli", "analyze", odd, "--overlay", overlay],
+                         capture_output=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert os.path.getsize(overlay) > 1000
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(b"\x00" * 1000)) + chunk(b"IEND", b""))
+    cases = [
+        ((str(bomb),), "pixels, more than the 50,000,000 this reads"),
+        ((str(SAMPLE), "--orientations", "20000"), "orientations must be 2 to 64"),
+        ((str(SAMPLE), "--grid", "1000"), "3×3 to 64×64"),
+        ((str(SAMPLE), "--overlay", str(tmp_path / "out.xyz")), "cannot write a .xyz image"),
+    ]
+    for args, message in cases:
+        run = mword("analyze", *args)
+        assert run.returncode == 2, (args, run.stdout)
+        assert message in run.stderr, run.stderr
+        assert "Traceback" not in run.stderr

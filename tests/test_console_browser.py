@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from app.backends import sim_backend
 from app.console import Console
 from app.engine import TrialEngine
 from robot.live import LiveCamera
+from robot.sim.rig import open_sim_rig
 
 from .browser import pixel_to_page, wait_for
 
@@ -17,11 +17,10 @@ IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    backend = sim_backend()
+    backend = open_sim_rig()
     backend.camera = LiveCamera(backend.camera)
     sessions = tmp_path_factory.mktemp("sessions")
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=sessions,
-                         tasks=backend.tasks)
+    engine = TrialEngine(backend, sessions_root=sessions)
     backend.tasks.load("easy", 1)
     engine.observe()
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 1, actor="human")

@@ -9,14 +9,14 @@ import cv2
 import numpy as np
 import pytest
 
-from app.backends import choose_backend
 from app.calibrate import capture_views, orbit_poses
-from app.hardware import OfflineRobot
 from robot.calibration import load_calibration, rotation_angle_deg
 from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.geometry import invert_pose
 from robot.protocols import TargetRefused
+from robot.recorded import OfflineRobot
+from robot.rig import RigRequest, open_rig
 
 from .test_calibration import BOARD, INTRINSICS, TRUE_TOOL_T_CAM, views
 from .test_franka import RecordingPanda
@@ -84,7 +84,7 @@ def test_orbit_poses_tilt_about_the_board_point():
 
 def test_absent_hardware_falls_back_to_the_sim_with_one_line():
     notices = []
-    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append)
+    backend = open_rig(RigRequest("franka", "realsense", "127.0.0.1"), notices.append)
     try:
         assert backend.name == "sim"
         assert len(notices) == 1 and "falling back to the simulated world" in notices[0]
@@ -95,8 +95,8 @@ def test_absent_hardware_falls_back_to_the_sim_with_one_line():
 def test_a_recorded_camera_without_a_robot_is_offline_analysis(tmp_path):
     images, _ = views(1, 20)
     cv2.imwrite(str(tmp_path / "0.png"), images[0])
-    backend = choose_backend("sim", str(tmp_path), None, print)
+    backend = open_rig(RigRequest("sim", str(tmp_path)), print)
     assert backend.name == "recorded" and isinstance(backend.robot, OfflineRobot)
     assert backend.camera.read().image.shape == images[0].shape
     with pytest.raises(TargetRefused, match="no robot to move"):
-        backend.robot.check_push(np.zeros(3), np.array([1.0, 0.0]), 0.05)
+        backend.robot.check_push(None)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from perception import GaborConfig, MwordConfig, PerceptionError, StretchConfig, analyze
+from perception.errors import ConfigError
 from perception.synthetic import RidgePatch, SyntheticCloth, render
 
 
@@ -108,8 +109,14 @@ def test_to_dict_is_json_safe_and_has_the_contract_fields():
 def test_config_round_trips_through_a_dict():
     config = MwordConfig(grid=(10, 10), gabor=GaborConfig(orientations=12), stretch=StretchConfig(mode="magnitude"))
     assert MwordConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
-    with pytest.raises(PerceptionError, match="unknown mWORD config keys"):
+    with pytest.raises(ConfigError, match="unknown key grdi at \\$"):
         MwordConfig.from_dict({"grdi": [3, 3]})
+    with pytest.raises(ConfigError, match=r"Expected `int`, got `str` - at `\$.grid\[1\]`"):
+        MwordConfig.from_dict({"grid": [3, "3"]})
+    with pytest.raises(ConfigError, match="orientations must be 2 to 64"):
+        MwordConfig.from_dict({"gabor": {"orientations": 20000}})
+    with pytest.raises(ConfigError, match="3×3 to 64×64"):
+        MwordConfig.from_dict({"grid": [500, 500]})
 
 
 @pytest.mark.parametrize(

@@ -4,11 +4,11 @@ import cv2
 import numpy as np
 import pytest
 
-from app.backends import sim_backend
 from app.engine import StopRule, TrialConfig, TrialEngine
-from app.policies import make_policy
+from app.policies import PolicyContext, make_policy
 from app.replay import ReplayViewer, export_html, render_step
 from app.session import load_session
+from robot.sim.rig import open_sim_rig
 
 from .browser import wait_for
 
@@ -16,18 +16,14 @@ from .browser import wait_for
 @pytest.fixture(scope="module")
 def sessions(tmp_path_factory):
     root = tmp_path_factory.mktemp("replay-sessions")
-    backend = sim_backend()
     folders = []
-    try:
+    with open_sim_rig() as rig:
         for policy in ("mword", "random"):
-            engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                                 TrialConfig(stop=StopRule(max_steps=2)), root, backend.tasks)
+            engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=2)), root)
             engine.start_trial(policy, "easy", 0, root / policy)
-            engine.run_policy(make_policy(policy, engine.config.mword, 0))
+            engine.run_policy(make_policy(policy, PolicyContext(engine.config.mword, 0, rig)))
             engine.close()
             folders.append(root / policy)
-    finally:
-        backend.close()
     return folders
 
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from perception import MwordConfig
 from perception.errors import ConfigError
 
-from .base import Policy, PolicyFactory
+from .base import Observation, Policy, PolicyContext, PolicyFactory
 
 HUMAN = "human"
 
@@ -23,11 +22,12 @@ def available_policies() -> dict[str, PolicyFactory]:
     return dict(sorted(found.items()))
 
 
-def make_policy(name: str, config: MwordConfig, seed: int = 0) -> Policy:
+def make_policy(name: str, context: PolicyContext) -> Policy:
+    """The named policy for one trial (ConfigError for an unknown name or a rig it cannot act on)."""
     policies = available_policies()
     if name not in policies:
         raise ConfigError(f"unknown policy {name!r}: choose one of {', '.join(policies)}")
-    return policies[name](config, seed)
+    return policies[name](context)
 
 
-__all__ = ["HUMAN", "Policy", "available_policies", "make_policy"]
+__all__ = ["HUMAN", "Observation", "Policy", "PolicyContext", "available_policies", "make_policy"]

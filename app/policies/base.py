@@ -1,32 +1,53 @@
-"""The `Policy` protocol: observation + mWORD result in, pixel action out.
+"""The `Policy` protocol: an observation in, a pixel action out.
 
-A new policy (the thesis's future learned one, say) is one module in `app/policies/` that
-defines a class with a `name` and `decide`, and a module-level `POLICY = ThatClass`. It then shows
-up in `mword trial --policy`, `mword bench --policies` and the console's policy choice.
+A new policy (the thesis's future learned one, say) is one module in `app/policies/` that defines
+a class with a `name` and `decide`, and a module-level `POLICY = ThatClass`; it is built once per
+trial from a `PolicyContext` (so a random policy keeps one generator, seeded by the trial's seed,
+for the whole trial). It then shows up in `mword trial --policy`, `mword bench --policies` and the
+console's actor list. Policies see what a camera sees; the context's rig is the one seam through
+which a policy may see more — the simulated world, for the mesh oracle — and such a policy refuses
+(ConfigError) a rig that has no world, instead of the engine special-casing it.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-
 from perception import MwordConfig, MwordResult
+from robot.protocols import Frame
+from robot.rig import Rig
 
 from ..actions import PixelAction
+
+
+@dataclass
+class Observation:
+    """One camera frame and mWORD's analysis of it (None with the reason when there is no cloth)."""
+
+    frame: Frame
+    result: MwordResult | None
+    coverage: float
+    problem: str | None = None
+
+
+@dataclass(frozen=True)
+class PolicyContext:
+    mword: MwordConfig
+    seed: int
+    rig: Rig
 
 
 @runtime_checkable
 class Policy(Protocol):
     name: str
 
-    def decide(self, image: np.ndarray, result: MwordResult) -> PixelAction:
-        """Choose the next push from the current frame (BGR) and mWORD's analysis of it.
-
-        Raise `app.actions.ActionError` when there is nothing sensible to do.
-        """
+    def decide(self, observation: Observation) -> PixelAction:
+        """Choose the next push; raise `app.actions.ActionError` when there is nothing sensible to do."""
         ...
 
 
 class PolicyFactory(Protocol):
-    def __call__(self, config: MwordConfig, seed: int) -> Policy: ...
+    name: str
+
+    def __call__(self, context: PolicyContext) -> Policy: ...

@@ -2,23 +2,21 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from perception import MwordConfig, MwordResult
-
 from ..actions import ActionError, PixelAction
+from .base import Observation, PolicyContext
 
 
 class MwordPolicy:
     name = "mword"
 
-    def __init__(self, config: MwordConfig, seed: int = 0) -> None:
-        self.config = config
+    def __init__(self, context: PolicyContext) -> None:
+        pass
 
-    def decide(self, image: np.ndarray, result: MwordResult) -> PixelAction:
-        if result.operation_point is None or result.stretch_end is None:
+    def decide(self, observation: Observation) -> PixelAction:
+        result = observation.result
+        if result is None or result.operation_point is None or result.stretch_end is None:
             raise ActionError("mWORD found no wrinkle to remove (every block has zero magnitude)")
-        return PixelAction(result.operation_point, result.stretch_end, self.name)
+        return PixelAction(result.operation_point, result.stretch_end, self.name, observation.frame.index)
 
 
 POLICY = MwordPolicy

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..geometry import CameraIntrinsics, look_down_pose
 from ..protocols import DeviceUnavailable, Frame
-from ..gl import DEBIAN_GL_PACKAGES
+from .gl import DEBIAN_GL_PACKAGES
 from .world import SimWorld
 
 

@@ -61,6 +61,7 @@ class SimRobot:
                 duration_s=time.perf_counter() - wall,
                 sim_time_s=float(self.world.data.time - sim),
                 message="stopped by the e-stop mid-drag" if stopped else "pushed",
+                stopped=stopped,
             )
         except SimExploded as error:
             self._state = f"fault: {error}"
@@ -75,6 +76,9 @@ class SimRobot:
     def reset_stop(self) -> None:
         self.world.stop_requested.clear()
         self._state = "idle"
+
+    def estopped(self) -> bool:
+        return self.world.stop_requested.is_set()
 
     def state(self) -> str:
         return self._state
