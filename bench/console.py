@@ -38,7 +38,7 @@ from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.protocols import TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
-from robot.folder_camera import FolderCamera
+from robot.folder_camera import FolderCamera, FolderCameraConfig
 from robot.live import LiveCamera
 from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
 
@@ -162,7 +162,7 @@ def main() -> None:
         frames.mkdir()
         record_frames(frames, 60)
         sim = open_sim_rig()
-        recorded = Rig("recorded", LiveCamera(FolderCamera(frames, fps=30)), sim.robot, sim.table)
+        recorded = Rig("recorded", LiveCamera(FolderCamera(frames, FolderCameraConfig(fps=30))), sim.robot, sim.table)
         rows.append(("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False)))
         live = open_sim_rig()
         live.camera = LiveCamera(live.camera)

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from robot.folder_camera import FolderCamera
+from robot.folder_camera import FolderCamera, FolderCameraConfig
 from robot.geometry import CameraIntrinsics
 from robot.live import LiveCamera
 from robot.protocols import Camera, DeviceUnavailable
@@ -21,7 +21,7 @@ def write_frames(folder, count=4, size=(48, 64)):
 def test_a_folder_plays_in_name_order_at_its_frame_rate(tmp_path):
     write_frames(tmp_path)
     (tmp_path / "notes.txt").write_text("ignored")
-    camera = FolderCamera(tmp_path, fps=20, loop=True)
+    camera = FolderCamera(tmp_path, FolderCameraConfig(fps=20, loop=True))
     assert isinstance(camera, Camera)
     began = time.monotonic()
     values = [int(camera.read().image[0, 0, 0]) for _ in range(6)]
@@ -43,7 +43,7 @@ def test_a_finished_or_missing_folder_is_a_clear_error(tmp_path):
     with pytest.raises(DeviceUnavailable, match="no images"):
         FolderCamera(tmp_path)
     write_frames(tmp_path, 2)
-    camera = FolderCamera(tmp_path, fps=100, loop=False)
+    camera = FolderCamera(tmp_path, FolderCameraConfig(fps=100, loop=False))
     camera.read(), camera.read()
     with pytest.raises(DeviceUnavailable, match="all 2 images played"):
         camera.read()
@@ -51,7 +51,7 @@ def test_a_finished_or_missing_folder_is_a_clear_error(tmp_path):
 
 def test_live_camera_reads_wait_for_a_fresh_frame_and_surface_errors(tmp_path):
     write_frames(tmp_path, 3)
-    live = LiveCamera(FolderCamera(tmp_path, fps=50, loop=False), fps=50)
+    live = LiveCamera(FolderCamera(tmp_path, FolderCameraConfig(fps=50, loop=False)), fps=50)
     try:
         first = live.read()
         second = live.read()
