@@ -32,8 +32,8 @@ from robot.geometry import pixels_to_plane
 from robot.protocols import TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
-from robot.sim.robot import SimRobot
 from robot.sim.oracle import MeshOracle
+from robot.sim.robot import SimRobot
 from robot.sim.tasks import build_task
 
 
@@ -44,7 +44,9 @@ def timed(function) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--actions", type=int, default=8)
     args = parser.parse_args()
 
@@ -52,8 +54,10 @@ def main() -> None:
     world = SimWorld()
     camera, robot = SimCamera(world), SimRobot(world)
     config = world.config
-    print(f"world: {config.grid}x{config.grid} cloth, timestep {config.timestep * 1e3:.0f} ms, "
-          f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms")
+    print(
+        f"world: {config.grid}x{config.grid} cloth, timestep {config.timestep * 1e3:.0f} ms, "
+        f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms"
+    )
     for task in ("easy", "hard"):
         print(f"build task {task:4s} (seed 0, uncached): {timed(lambda: build_task(world, task, 0)):.2f} s")
 
@@ -64,14 +68,18 @@ def main() -> None:
         mujoco.mj_step(world.model, world.data)
         steps.append(time.perf_counter() - start)
     step_ms = statistics.median(steps) * 1e3
-    print(f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}")
+    print(
+        f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}"
+    )
 
     camera.read()
     renders = []
     for _ in range(30):  # the camera re-renders only after a change, so advance one step first
         world.simulate(config.timestep)
         renders.append(timed(camera.read))
-    print(f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 15 ms")
+    print(
+        f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 15 ms"
+    )
 
     start_state = world.get_state()
     walls, sims = [], []
@@ -79,12 +87,19 @@ def main() -> None:
     for step in range(args.actions):
         frame = camera.read()
         result = analyze(frame.image)
-        start, end = pixels_to_plane(frame.intrinsics, frame.base_T_cam,
-                                     np.array([result.operation_point, result.stretch_end]), config.table.cloth_top_z)
+        start, end = pixels_to_plane(
+            frame.intrinsics,
+            frame.base_T_cam,
+            np.array([result.operation_point, result.stretch_end]),
+            config.table.cloth_top_z,
+        )
         delta = (end - start)[:2]
         try:
-            report = robot.push(np.array([start[0], start[1], config.table.finger_center_z]),
-                                delta / np.linalg.norm(delta), float(np.linalg.norm(delta)))
+            report = robot.push(
+                np.array([start[0], start[1], config.table.finger_center_z]),
+                delta / np.linalg.norm(delta),
+                float(np.linalg.norm(delta)),
+            )
         except TargetRefused as refusal:
             print(f"  step {step}: refused ({refusal})")
             continue
@@ -92,14 +107,17 @@ def main() -> None:
         sims.append(report.sim_time_s or 0.0)
     trial_s = time.perf_counter() - trial_start
     wall, sim = statistics.median(walls), statistics.median(sims)
-    print(f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
-          f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall")
-    print(f"whole {args.actions}-step mWORD trial (render + analyze + push): {trial_s:6.2f} s wall  target <= 20 s")
+    print(
+        f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
+        f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall"
+    )
+    print(f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  target <= 20 s")
 
     world.set_state(start_state)
     oracle = MeshOracle(config)
     plans = [timed(lambda: oracle.plan(world)) for _ in range(2)]
-    print(f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {statistics.median(plans):6.2f} s wall per step")
+    plan_s = statistics.median(plans)
+    print(f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {plan_s:6.2f} s wall per step")
     camera.close()
 
 

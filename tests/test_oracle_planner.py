@@ -26,7 +26,7 @@ def test_the_oracle_flattens_an_easy_task_without_touching_the_live_world():
     oracle = MeshOracle(world.config, candidates=4)
     initial = mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat
     relative = initial
-    for step in range(8):
+    for _ in range(8):
         before = world.get_state()
         start, end = oracle.plan(world)
         assert np.array_equal(world.get_state(), before), "planning moved the live cloth"

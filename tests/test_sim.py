@@ -16,7 +16,6 @@ from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import cache_path, load_task
 
-
 EASY, HARD = ("easy", 5), ("hard", 5)  # the states every test here shares (built once per run)
 
 
@@ -44,7 +43,9 @@ def mword_push(world, camera):
     frame = camera.read()
     result = analyze(frame.image)
     start, end = pixels_to_plane(
-        frame.intrinsics, frame.base_T_cam, np.array([result.operation_point, result.stretch_end]),
+        frame.intrinsics,
+        frame.base_T_cam,
+        np.array([result.operation_point, result.stretch_end]),
         world.config.table.cloth_top_z,
     )
     delta = (end - start)[:2]
@@ -118,12 +119,16 @@ def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, easy_state):
 def test_creases_persist_instead_of_springing_flat(sim, easy_state):
     world, camera, _ = sim
     world.set_state(easy_state)
-    flat = mesh.top_coverage(SimWorld().cloth_vertices(), mesh.triangles(world.model), world.config.cloth_center)
+    flat = mesh.top_coverage(
+        SimWorld().cloth_vertices(), mesh.triangles(world.model), world.config.cloth_center
+    )
     triangles, center = mesh.triangles(world.model), world.config.cloth_center
     crumpled = mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat
     heights = world.cloth_vertices()[:, 2]
     world.simulate(5.0)
-    assert mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat == pytest.approx(crumpled, abs=0.005)
+    assert mesh.top_coverage(world.cloth_vertices(), triangles, center) / flat == pytest.approx(
+        crumpled, abs=0.005
+    )
     assert world.cloth_vertices()[:, 2].max() > 0.8 * heights.max()
 
 
@@ -139,7 +144,9 @@ def test_twenty_random_actions_keep_the_cloth_whole_and_the_finger_on_the_table(
         point[2] = world.config.table.finger_center_z
         angle = rng.uniform(0, 2 * np.pi)
         try:
-            report = robot.push(point, np.array([np.cos(angle), np.sin(angle)]), float(rng.uniform(0.03, 0.12)))
+            report = robot.push(
+                point, np.array([np.cos(angle), np.sin(angle)]), float(rng.uniform(0.03, 0.12))
+            )
         except TargetRefused:
             continue
         done += 1
@@ -199,7 +206,9 @@ def test_pixel_to_world_to_pixel_in_the_sim_camera(sim):
             world.teleport_finger(target)
             renderer.update_scene(world.data, camera="top")
             segmentation = renderer.render()
-            rows, cols = np.nonzero((segmentation[..., 0] == ball) & (segmentation[..., 1] == mujoco.mjtObj.mjOBJ_GEOM))
+            rows, cols = np.nonzero(
+                (segmentation[..., 0] == ball) & (segmentation[..., 1] == mujoco.mjtObj.mjOBJ_GEOM)
+            )
             seen = np.array([cols.mean(), rows.mean()])
             projected = project_points(camera.intrinsics, camera.base_T_cam, np.array([target]))[0]
             assert np.linalg.norm(seen - projected) < 0.6

@@ -24,21 +24,24 @@ from ..protocols import DeviceUnavailable, Frame
 from .gl import DEBIAN_GL_PACKAGES
 from .world import SimWorld
 
-
 NOISE_SIGMA = 2.0  # grey levels
 NOISE_MARGIN = 64  # px the noise tile is larger than the frame on each axis: the offset range
 
 
 def noise_tile(size: int) -> np.ndarray:
     rng = np.random.default_rng(4321)
-    return np.round(rng.normal(0, NOISE_SIGMA, (size + NOISE_MARGIN, size + NOISE_MARGIN, 3))).astype(np.int16)
+    return np.round(rng.normal(0, NOISE_SIGMA, (size + NOISE_MARGIN, size + NOISE_MARGIN, 3))).astype(
+        np.int16
+    )
 
 
 class SimCamera:
     def __init__(self, world: SimWorld) -> None:
         self.world = world
         config = world.config
-        self._intrinsics = CameraIntrinsics.from_fovy(config.image_size, config.image_size, config.camera_fovy)
+        self._intrinsics = CameraIntrinsics.from_fovy(
+            config.image_size, config.image_size, config.camera_fovy
+        )
         self.base_T_cam = look_down_pose((*config.cloth_center, config.camera_height))
         self._renderer: mujoco.Renderer | None = None
         self._owner: int | None = None

@@ -37,7 +37,9 @@ def flipped_fraction(vertices: np.ndarray, rest: np.ndarray, tris: np.ndarray) -
     return float(np.mean(np.sign(signed_areas(vertices, tris)) != np.sign(signed_areas(rest, tris))))
 
 
-def top_coverage(vertices: np.ndarray, tris: np.ndarray, center: tuple[float, float], extent: float = 1.2) -> float:
+def top_coverage(
+    vertices: np.ndarray, tris: np.ndarray, center: tuple[float, float], extent: float = 1.2
+) -> float:
     """Area (m²) the cloth covers seen from straight above, rasterised at `RASTER_M`.
 
     Orthographic, so it differs from the camera's pixel coverage by perspective only; rC

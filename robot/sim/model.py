@@ -50,7 +50,9 @@ class SimConfig:
 
     @property
     def table(self) -> TableGeometry:
-        return TableGeometry(table_z=0.0, cloth_thickness=2 * self.vertex_radius, finger_radius=self.finger_radius)
+        return TableGeometry(
+            table_z=0.0, cloth_thickness=2 * self.vertex_radius, finger_radius=self.finger_radius
+        )
 
     @property
     def corner_vertices(self) -> tuple[int, int, int, int]:
@@ -83,7 +85,9 @@ def fabric_texture(texels: int = FABRIC_TEXELS) -> np.ndarray:
     across = np.cos(np.pi * (np.where(over > 0, i, j) % 2 - 0.5))  # yarn crown bright, gaps dark
     coarse = rng.normal(0, 1, (texels // 32, texels // 32))
     mottle = np.kron(coarse, np.ones((32, 32)))
-    mottle = np.real(np.fft.ifft2(np.fft.fft2(mottle) * np.fft.fft2(np.outer(*[np.hanning(33)] * 2), mottle.shape)))
+    mottle = np.real(
+        np.fft.ifft2(np.fft.fft2(mottle) * np.fft.fft2(np.outer(*[np.hanning(33)] * 2), mottle.shape))
+    )
     mottle = 0.03 * mottle / (np.abs(mottle).max() + 1e-12)
     shade = 0.90 + 0.06 * across + np.where(over > 0, warp, weft) + mottle
     grey = np.clip(shade, 0.0, 1.0) * 255
@@ -115,7 +119,9 @@ def build_xml(config: SimConfig) -> str:
     # One mocap "hand" per corner, built at the corner's rest position: a connect constraint ties
     # the body2 point that coincides with the anchor at build time, so anchor and vertex coincide.
     grasps = "\n".join(
-        '    <body name="grasp_{}" mocap="true" pos="{:.6f} {:.6f} {:.6f}"/>'.format(i, *config.rest_position(v))
+        '    <body name="grasp_{}" mocap="true" pos="{:.6f} {:.6f} {:.6f}"/>'.format(
+            i, *config.rest_position(v)
+        )
         for i, v in enumerate(config.corner_vertices)
     )
     welds = "\n".join(

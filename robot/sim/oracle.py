@@ -74,7 +74,9 @@ class MeshOracle:
         return mesh.top_coverage(world.cloth_vertices(), self._triangles, self.config.cloth_center)
 
     def plan(
-        self, world: SimWorld, allowed: Callable[[np.ndarray, np.ndarray], bool] = lambda s, e: True,
+        self,
+        world: SimWorld,
+        allowed: Callable[[np.ndarray, np.ndarray], bool] = lambda s, e: True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The best allowed candidate push (start_xy, end_xy) for the live `world`'s cloth.
 

@@ -24,8 +24,8 @@ import numpy as np
 
 from perception.errors import ConfigError
 
-from .model import apply_lighting, build_xml
 from . import mesh
+from .model import apply_lighting, build_xml
 from .world import SimExploded, SimWorld
 
 TaskName = Literal["flat", "easy", "hard"]

@@ -8,13 +8,14 @@ time); everything that touches the cloth is simulated.
 
 from __future__ import annotations
 
-from perception.errors import MwordError
 import threading
 import time
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
+
+from perception.errors import MwordError
 
 from .model import SimConfig, build_xml, paint_fabric
 
@@ -40,7 +41,10 @@ class SimWorld:
         self._grasp_eqs = [self.model.equality(f"grasp_{i}").id for i in range(4)]
         vertex_bodies = self.model.flex_vertbodyid[: self.model.flex_vertnum[0]]
         self._vertex_joints = np.concatenate(
-            [np.arange(self.model.body_jntadr[b], self.model.body_jntadr[b] + self.model.body_jntnum[b]) for b in vertex_bodies]
+            [
+                np.arange(self.model.body_jntadr[b], self.model.body_jntadr[b] + self.model.body_jntnum[b])
+                for b in vertex_bodies
+            ]
         )
         self.stop_requested = threading.Event()
         self.version = 0  # bumped by every change of the physics state: lets the camera skip re-renders
@@ -130,14 +134,22 @@ class SimWorld:
         """Finger-centre height just above the cloth (or table) under `xy`: the press starts
         there, so the finger lands slowly instead of dropping through the cloth onto the table."""
         vertices = self.cloth_vertices()
-        near = np.linalg.norm(vertices[:, :2] - xy, axis=1) < self.config.finger_radius + 2 * self.config.vertex_radius
+        near = (
+            np.linalg.norm(vertices[:, :2] - xy, axis=1)
+            < self.config.finger_radius + 2 * self.config.vertex_radius
+        )
         top = float(vertices[near, 2].max()) + self.config.vertex_radius if near.any() else 0.0
         return top + self.config.finger_radius + TOUCH_GAP
 
     # --- finger motions ------------------------------------------------------------------
     def press_drag_lift(
-        self, start_xy: np.ndarray, end_xy: np.ndarray, speed: float = 0.25, press_time: float = 0.15,
-        lift_time: float = 0.12, honour_stop: bool = True,
+        self,
+        start_xy: np.ndarray,
+        end_xy: np.ndarray,
+        speed: float = 0.25,
+        press_time: float = 0.15,
+        lift_time: float = 0.12,
+        honour_stop: bool = True,
     ) -> list[tuple[float, float, float]]:
         """Press at start with the capped force, drag to end at `speed` m/s, lift. Returns the
         finger path sampled along the drag and records the finger centre's lowest z in
@@ -166,7 +178,9 @@ class SimWorld:
             target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
             self.data.ctrl[0:2] = target
             if i % 5 == 0:
-                path.append(tuple(float(x) for x in self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
+                path.append(
+                    tuple(float(x) for x in self.data.qpos[self._finger_qpos : self._finger_qpos + 3])
+                )
 
         self.simulate(drag_steps * self.model.opt.timestep, ramp)
         self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
@@ -178,7 +192,9 @@ class SimWorld:
         self.teleport_finger(self.config.home)
         return path
 
-    def fold_corner(self, corner: int, landing_xy: np.ndarray, height: float = 0.08, seconds: float = 1.2) -> None:
+    def fold_corner(
+        self, corner: int, landing_xy: np.ndarray, height: float = 0.08, seconds: float = 1.2
+    ) -> None:
         """Grasp a corner vertex with a temporary mocap weld, lay it over along an arc to
         `landing_xy`, lower it onto the cloth and let go (the thesis's hard-task fold)."""
         vertex = self.config.corner_vertices[corner]
