@@ -10,12 +10,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
-from perception.errors import USER_ERRORS
+from perception.errors import USER_ERRORS, ConfigError
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 
-from .actions import ActionError
 from .imageio import read_image, write_image
+from .trials import TASKS
 
 
 
@@ -40,25 +40,13 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_trial(args: argparse.Namespace) -> int:
-    from .backends import sim_backend
-    from .engine import TrialConfig, TrialEngine, StopRule
-    from .policies import make_policy
+    from .trials import TrialSpec, run_trial
 
-    if args.backend != "sim":
-        raise ActionError("headless trials run on the simulated world only (--backend sim)")
-    config = TrialConfig(stop=StopRule(max_steps=args.max_steps))
-    policy = make_policy(args.policy, config.mword, args.seed)
-    backend = sim_backend()
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, config, Path(args.sessions),
-                         backend.tasks)
-    try:
-        engine.start_trial(policy.name, args.task, args.seed, Path(args.out) if args.out else None)
-        engine.run_policy(policy, on_step=lambda r: print(
-            f"step {r['step']}: coverage {r['coverage']:.4f} rC {r['relative_coverage']:.3f}", file=sys.stderr))
-        print(json.dumps(engine.summary()))
-    finally:
-        engine.close()
-        backend.close()
+    spec = TrialSpec(args.policy, args.task, args.seed, args.max_steps, Path(args.out) if args.out else None,
+                     Path(args.sessions))
+    summary = run_trial(spec, on_step=lambda r: print(
+        f"step {r['step']}: coverage {r['coverage']:.4f} rC {r['relative_coverage']:.3f}", file=sys.stderr))
+    print(json.dumps(summary))
     return 0
 
 
@@ -97,23 +85,40 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .evaluate import parse_seeds, run_bench
-    from .policies import available_policies
+    from .bench import BenchPlan, LocalRunner, RayRunner, default_workers, run_bench
+    from .progress import ProgressBar
 
-    policies, tasks = args.policies.split(","), args.tasks.split(",")
-    unknown = [p for p in policies if p not in available_policies()] + [t for t in tasks if t not in ("easy", "hard")]
-    if unknown:
-        raise ActionError(f"unknown policies/tasks {unknown}; policies: {', '.join(available_policies())}; tasks: easy,hard")
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as error:
-        raise ActionError(str(error)) from None
-    out = Path(args.out)
-    results = run_bench(policies, tasks, seeds, out, args.max_steps, args.workers, Path(args.sessions))
-    print((out / "results.md").read_text(), end="")
+    plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
+                           args.baseline, Path(args.sessions))
+    workers = default_workers(args.workers)
+    if args.ray is not False:
+        _require_ray()
+        runner: LocalRunner | RayRunner = RayRunner(args.ray, workers)
+    else:
+        runner = LocalRunner(workers)
+    run = run_bench(plan, runner, ProgressBar())
+    report, out = run.report, plan.out
+    print((out / "results.md").read_text(encoding="utf-8"), end="")
     print(json.dumps({"results": str(out / "results.csv"), "table": str(out / "results.md"),
-                      "plot": str(out / "coverage.png"), "trials": len(results)}))
+                      "plot": str(out / "coverage.png"), "trials": len(report.results),
+                      "failed": len(report.failed), "skipped": len(report.skipped),
+                      "not_run": report.pending}))
+    if run.interrupted:
+        print(f"mword bench: interrupted; {report.pending} trial(s) not run — rerun with --out {out} to "
+              "finish", file=sys.stderr)
+        return 130
+    if report.failed:
+        print(f"mword bench: {len(report.failed)} trial(s) failed (listed in results.md); rerun with --out "
+              f"{out} to retry them", file=sys.stderr)
+        return 1
     return 0
+
+
+def _require_ray() -> None:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise ConfigError("--ray needs Ray: pip install 'mword-console[cluster]'") from None
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -174,8 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser("trial", help="run one whole trial headless and write its session")
     p.add_argument("--backend", default="sim", choices=["sim"], help="only the simulated world runs headless")
     p.add_argument("--policy", default="mword", choices=sorted(available_policies()))
-    p.add_argument("--task", default="easy", choices=["easy", "hard"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--task", default="easy", choices=list(TASKS))
+    p.add_argument("--seed", type=int, default=0, help="task seed, ≥ 0 (default 0)")
     p.add_argument("--max-steps", type=int, default=8)
     p.add_argument("--out", metavar="DIR", help="session folder (default sessions/<id>/)")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help=argparse.SUPPRESS)
@@ -194,14 +199,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
     p.set_defaults(handler=cmd_serve)
 
-    p = commands.add_parser("bench", help="policies × tasks × seeds headless; Table I, CSV and coverage plot")
+    p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
     p.add_argument("--policies", default="mword,random", help="comma-separated (default mword,random)")
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
-    p.add_argument("--seeds", default="0-9", help="range 0-9 or list 0,3,5")
+    p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
     p.add_argument("--max-steps", type=int, default=8)
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: cores)")
-    p.add_argument("--out", default="out/bench", metavar="DIR")
-    p.add_argument("--sessions", default="sessions", metavar="DIR", help="where to look for human sessions to join")
+    p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
+    p.add_argument("--workers", type=int, default=None, help="parallel trials (default: cores)")
+    p.add_argument("--ray", nargs="?", const=None, default=False, metavar="ADDRESS",
+                   help="run the trials as Ray tasks: a local Ray instance, or the cluster at ADDRESS")
+    p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
+    p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")
     p.set_defaults(handler=cmd_bench)
 
     p = commands.add_parser("replay", help="scrub through saved sessions side by side, or export them to HTML")

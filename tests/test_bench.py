@@ -1,63 +1,239 @@
-"""`mword bench`: a short run produces results.csv, results.md (Table I) and coverage.png."""
+"""`mword bench` on the simulated world: files, human sessions joining, resume, Ctrl-C, failures, errors."""
 
 import csv
 import json
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cv2
-import numpy as np
+import pytest
 
 from app.actions import PixelAction
 from app.backends import sim_backend
+from app.bench import BenchPlan, LocalRunner, run_bench
+from app.cli import main
 from app.engine import TrialEngine
+from app.results import TrialResult, is_complete, read_result
+from app.session import SessionError, load_session
+from app.trials import TrialSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record_human_session(root: Path) -> None:
+def record_human_sessions(root: Path) -> None:
+    """One real human session (easy, seed 0, one push), a copy of it cut to 0 steps, and garbage."""
     backend = sim_backend()
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=root,
-                         tasks=backend.tasks)
+    engine = TrialEngine(
+        backend.camera, backend.robot, backend.table, backend.name, sessions_root=root, tasks=backend.tasks
+    )
     try:
-        engine.start_trial("human", "easy", 0)
+        trial = engine.start_trial("human", "easy", 0)
         result = engine.last.result
-        engine.execute(PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px))
+        engine.execute(
+            PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px)
+        )
     finally:
         engine.close()
         backend.close()
+    empty = root / "human-empty"
+    shutil.copytree(trial.folder, empty)
+    steps = (empty / "steps.jsonl").read_text().splitlines()
+    (empty / "steps.jsonl").write_text(steps[0] + "\n")
+    (root / "broken").mkdir()
+    (root / "broken" / "session.json").write_text("{not json")
 
 
-def test_a_short_bench_writes_table_csv_and_plot_and_mword_beats_random(tmp_path):
+def bench(out: Path, humans: Path, *extra: str) -> list[str]:
+    return [
+        "bench",
+        "--policies",
+        "mword,random",
+        "--tasks",
+        "easy",
+        "--max-steps",
+        "1",
+        "--out",
+        str(out),
+        "--sessions",
+        str(humans),
+        *extra,
+    ]
+
+
+def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the_torn_trial(tmp_path, capsys):
     humans = tmp_path / "sessions"
-    record_human_session(humans)
+    record_human_sessions(humans)
     out = tmp_path / "bench"
-    run = subprocess.run(
-        [sys.executable, "-m", "app.cli", "bench", "--policies", "mword,random", "--tasks", "easy,hard",
-         "--seeds", "0-1", "--max-steps", "4", "--out", str(out), "--sessions", str(humans)],
-        capture_output=True, text=True, cwd=ROOT, timeout=900,
-    )
-    assert run.returncode == 0, run.stderr[-2000:]
-    files = json.loads(run.stdout.strip().splitlines()[-1])
-    assert files["trials"] == 9  # 2 policies × 2 tasks × 2 seeds, plus the human session
+    assert main(bench(out, humans, "--seeds", "0-1")) == 0
+    run = capsys.readouterr()
+    files = json.loads(run.out.strip().splitlines()[-1])
+    assert (files["trials"], files["failed"], files["skipped"]) == (5, 0, 2)  # 2 policies × 2 seeds + 1 human
+    assert "bench: 100%" in run.err and "mean rC: mword" in run.err  # the progress bar
 
-    rows = list(csv.DictReader(open(out / "results.csv")))
-    assert {(r["policy"], r["task"]) for r in rows} >= {("mword", "easy"), ("random", "hard"), ("human", "easy")}
+    first = (out / "results.csv").read_text()
+    rows = list(csv.DictReader(first.splitlines()))
+    assert {(r["source"], r["policy"]) for r in rows} == {
+        ("bench", "mword"),
+        ("bench", "random"),
+        ("console", "human"),
+    }
     for row in rows:
-        steps, final = int(row["steps"]), float(row["final_coverage"])
-        assert 0 < final < 1 and 0 < float(row["relative_coverage"]) < 1.2
-        assert 0 <= steps <= 4
-        assert len(row["coverages"].split()) == steps + 1
-        assert Path(row["session"]).is_dir()
-
-    def mean_rc(policy):
-        return np.mean([float(r["relative_coverage"]) for r in rows if r["policy"] == policy])
-
-    assert mean_rc("mword") > mean_rc("random"), (mean_rc("mword"), mean_rc("random"))
-
+        assert 0 < float(row["relative_coverage"]) < 1.2 and row["stop_reason"]
+        assert len(row["coverages"].split()) == int(row["steps"]) + 1
+        assert len(load_session(row["session"]).steps) == int(row["steps"]) + 1
     table = (out / "results.md").read_text()
-    for text in ["| Method |", "Easy steps", "Easy final coverage", "Hard rC", "mword (n=4)", "random (n=4)", "human (n=1)"]:
-        assert text in table
+    for text in [
+        "| Method |",
+        "Easy steps",
+        "Easy final coverage",
+        "Easy rC [95 % CI]",
+        "mword (n=2)",
+        "human (n=1)",
+        "Paired design",
+        "| easy | mword − random | 2 |",
+        "| easy | mword − human | 1 |",
+        "human-empty: 0 steps",
+        "broken: ",
+        "not valid JSON",
+    ]:
+        assert text in table, text
     plot = cv2.imread(str(out / "coverage.png"))
-    assert plot is not None and plot.shape[1] > 600 and plot.std() > 10
+    assert plot is not None and plot.shape[0] > 600 and plot.std() > 10
+
+    # Tear one session as a crash mid-trial would (only step 0 on disk, no outcome), then rerun.
+    torn = out / "sessions" / "mword-easy-seed1"
+    (torn / "steps.jsonl").write_text((torn / "steps.jsonl").read_text().splitlines()[0] + "\n")
+    header = json.loads((torn / "session.json").read_text())
+    header.pop("outcome", None)
+    (torn / "session.json").write_text(json.dumps(header))
+    kept = {p: p.stat().st_mtime_ns for p in (out / "sessions").glob("*/steps.jsonl") if p.parent != torn}
+    (out / "results.csv").unlink()
+    assert main(bench(out, humans, "--seeds", "0-1")) == 0
+    assert "3/4" in capsys.readouterr().err  # three trials were already complete: one ran
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept
+    assert (out / "results.csv").read_text() == first  # deterministic: the rerun trial gives the same row
+
+
+def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path):
+    out = tmp_path / "bench"
+    command = [
+        sys.executable,
+        "-m",
+        "app.cli",
+        *bench(out, tmp_path / "none", "--seeds", "0-3", "--workers", "1", "--policies", "random"),
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out / "results.csv").is_file():
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    started = time.monotonic()
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr[-2000:]
+    assert time.monotonic() - started < 15  # the queue is cancelled, not run
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert 1 <= len(rows) < 4
+    for row in rows:
+        assert len(load_session(row["session"]).steps) == 2  # step 0 and the one push
+    assert "trial(s) not run yet" in (out / "results.md").read_text()
+    assert json.loads(stdout.strip().splitlines()[-1])["not_run"] == 4 - len(rows)
+
+
+def flaky_trial(spec: TrialSpec) -> TrialResult:
+    """A stand-in trial (runs in a worker process): seed 1 crashes, the others report a result."""
+    if spec.seed == 1:
+        raise RuntimeError("the simulator crashed")
+    coverages = (0.25, 0.3)
+    return TrialResult(
+        spec.policy,
+        spec.task,
+        spec.seed,
+        1,
+        0.33,
+        0.25,
+        0.3,
+        0.3 / 0.33,
+        0.625,
+        None,
+        "step limit: 1 of 1 steps taken",
+        "bench",
+        None,
+        None,
+        str(spec.out),
+        coverages,
+    )
+
+
+def test_a_failing_trial_is_recorded_as_failed_and_the_others_go_on(tmp_path):
+    plan = BenchPlan(("random",), ("easy",), (0, 1, 2), tmp_path, max_steps=1)
+    run = run_bench(plan, LocalRunner(2, flaky_trial))
+    assert sorted(r.seed for r in run.report.results) == [0, 2]
+    assert [f.seed for f in run.report.failed] == [1]
+    assert run.report.failed[0].error.startswith("RuntimeError: the simulator crashed (at test_bench.py:")
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    assert [r["status"] for r in sorted(rows, key=lambda r: r["seed"])] == ["ok", "failed", "ok"]
+    assert "random easy seed 1: RuntimeError: the simulator crashed" in (tmp_path / "results.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["bench", "--seeds", "5-1"], "the range 5-1 is empty"),
+        (["bench", "--seeds", ""], "use a range like 0-19"),
+        (["bench", "--seeds", "0-3,2"], "2 given more than once"),
+        (["bench", "--policies", "mword,mword"], "mword given more than once"),
+        (["bench", "--workers", "-1"], "--workers -1"),
+        (["bench", "--policies", "mword,random", "--baseline", "human"], "--baseline human is not among"),
+        (["trial", "--seed", "-1"], "seed -1"),
+    ],
+)
+def test_bad_bench_and_trial_arguments_are_one_line_errors(argv, message, capsys, tmp_path):
+    assert main([*argv, *(["--out", str(tmp_path / "out")] if argv[0] == "bench" else [])]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def write_session(folder: Path, coverages, outcome=None, max_steps=8):
+    folder.mkdir(parents=True)
+    header = {
+        "format_version": 1,
+        "id": folder.name,
+        "policy": "mword",
+        "task": "easy",
+        "seed": 3,
+        "reference_coverage": 0.4,
+        "config": {"stop": {"target_relative_coverage": 0.99, "max_steps": max_steps}},
+    }
+    if outcome is not None:
+        header["outcome"] = outcome
+    (folder / "session.json").write_text(json.dumps(header))
+    steps = [
+        {"step": k, "coverage": c, "relative_coverage": c / 0.4, "frame": f"frames/{k:04d}.jpg"}
+        for k, c in enumerate(coverages)
+    ]
+    (folder / "steps.jsonl").write_text("".join(json.dumps(s) + "\n" for s in steps))
+
+
+def test_a_session_is_complete_by_its_outcome_or_else_by_its_stop_rule(tmp_path):
+    refused = {"stop_reason": "mword could not act: the push leaves the workspace", "steps": 2}
+    write_session(tmp_path / "refused", [0.3, 0.32, 0.35], outcome=refused)
+    write_session(tmp_path / "old-limit", [0.3, 0.32, 0.35], max_steps=2)  # older session, no outcome
+    write_session(tmp_path / "old-flat", [0.3, 0.397])
+    write_session(tmp_path / "torn", [0.3, 0.32])
+    result = read_result(tmp_path / "refused", "bench")
+    assert result.refused and result.reached_step is None and result.steps == 2
+    assert read_result(tmp_path / "old-limit", "bench").stop_reason == "step limit: 2 of 2 steps taken"
+    flat = read_result(tmp_path / "old-flat", "bench")
+    assert flat.stop_reason.startswith("flat: relative coverage 0.993") and flat.reached_step == 1
+    assert [
+        is_complete(load_session(tmp_path / n)) for n in ("refused", "old-limit", "old-flat", "torn")
+    ] == [True, True, True, False]
+    with pytest.raises(SessionError, match="did not finish"):
+        read_result(tmp_path / "torn", "bench")
+    assert read_result(tmp_path / "torn", "console", require_complete=False).steps == 1

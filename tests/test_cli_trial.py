@@ -11,16 +11,41 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_mword_trial_runs_headless_and_prints_the_summary_last(tmp_path):
     out = tmp_path / "trial"
     run = subprocess.run(
-        [sys.executable, "-m", "app.cli", "trial", "--backend", "sim", "--policy", "mword", "--task", "easy",
-         "--seed", "2", "--max-steps", "3", "--out", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "app.cli",
+            "trial",
+            "--backend",
+            "sim",
+            "--policy",
+            "mword",
+            "--task",
+            "easy",
+            "--seed",
+            "0",
+            "--max-steps",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
     )
     assert run.returncode == 0, run.stderr
     summary = json.loads(run.stdout.strip().splitlines()[-1])
-    assert set(summary) >= {"session", "steps", "reference_coverage", "initial_coverage", "final_coverage",
-                            "relative_coverage"}
+    assert set(summary) >= {
+        "session",
+        "steps",
+        "reference_coverage",
+        "initial_coverage",
+        "final_coverage",
+        "relative_coverage",
+    }
     assert summary["session"] == str(out)
-    assert 1 <= summary["steps"] <= 3
+    assert 1 <= summary["steps"] <= 2
     session = load_session(out)
     assert len(session.steps) == summary["steps"] + 1
     assert session.coverages[-1] == summary["final_coverage"]

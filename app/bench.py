@@ -1,0 +1,382 @@
+"""`mword bench`: policies × tasks × seeds, run as worker processes or Ray tasks, resumable.
+
+Each trial is `app.trials.run_trial` writing `<out>/sessions/<policy>-<task>-seed<seed>/`. A rerun
+into the same --out keeps the sessions that finished and reruns torn ones; results.csv is rewritten
+after every finished trial, results.md and coverage.png when the run ends (also on Ctrl-C, which
+cancels the queued trials). A trial that fails is recorded as failed and the others go on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import signal
+import tempfile
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import partial
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Protocol
+
+from perception.errors import ConfigError, MwordError
+
+from .engine import StopRule
+from .policies import HUMAN
+from .report import BenchReport, FailedTrial, Skipped, write_reports
+from .results import TrialResult, is_complete, read_result
+from .session import FRAMES, HEADER, STEPS, SessionError, load_session
+from .trials import TASKS, TrialSpec, run_trial
+
+SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """'0-19', '0,3,5' or '2'; ranges ascend, seeds are ≥ 0 and given once."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        try:
+            low, high = (int(x) for x in part.split("-")) if "-" in part else (int(part), int(part))
+        except ValueError:
+            raise ConfigError(
+                f"seeds {text!r}: use a range like 0-19 or a list like 0,3,5 (seeds ≥ 0)"
+            ) from None
+        if high < low:
+            raise ConfigError(f"seeds {text!r}: the range {part} is empty (write {high}-{low})")
+        seeds.extend(range(low, high + 1))
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise ConfigError(f"seeds {text!r}: {', '.join(map(str, repeated))} given more than once")
+    return tuple(seeds)
+
+
+def _names(kind: str, text: str, allowed: Sequence[str]) -> tuple[str, ...]:
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    if not names:
+        raise ConfigError(f"--{kind}: give at least one of {', '.join(allowed)}")
+    unknown = [n for n in names if n not in allowed]
+    if unknown:
+        raise ConfigError(f"--{kind}: unknown {', '.join(unknown)}; choose from {', '.join(allowed)}")
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ConfigError(f"--{kind}: {', '.join(repeated)} given more than once")
+    return names
+
+
+@dataclass(frozen=True)
+class BenchPlan:
+    policies: tuple[str, ...]
+    tasks: tuple[str, ...]
+    seeds: tuple[int, ...]
+    out: Path
+    max_steps: int = 8
+    baseline: str = "random"
+    human_root: Path | None = None
+
+    @classmethod
+    def parse(
+        cls,
+        policies: str,
+        tasks: str,
+        seeds: str,
+        out: Path,
+        max_steps: int,
+        baseline: str,
+        human_root: Path | None,
+    ) -> BenchPlan:
+        from .policies import available_policies
+
+        names = sorted(p for p in available_policies() if p != HUMAN)
+        return cls(
+            _names("policies", policies, names),
+            _names("tasks", tasks, TASKS),
+            parse_seeds(seeds),
+            out,
+            max_steps,
+            baseline,
+            human_root,
+        )
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ConfigError(f"--max-steps {self.max_steps}: a trial needs at least 1 step")
+        if len(self.policies) > 1 and self.baseline not in self.policies:
+            raise ConfigError(f"--baseline {self.baseline} is not among --policies {','.join(self.policies)}")
+
+    @property
+    def target(self) -> float:
+        return StopRule().target_relative_coverage
+
+    def specs(self) -> list[TrialSpec]:
+        return [
+            TrialSpec(p, t, s, self.max_steps, self.out / "sessions" / f"{p}-{t}-seed{s}")
+            for p in self.policies
+            for t in self.tasks
+            for s in self.seeds
+        ]
+
+
+def bench_trial(spec: TrialSpec) -> TrialResult:
+    """One bench trial in this process: run it, then read its result back from the session."""
+    assert spec.out is not None
+    run_trial(spec)
+    return read_result(spec.out, "bench", spec.max_steps)
+
+
+def packed_trial(spec: TrialSpec) -> tuple[TrialResult, dict[str, bytes]]:
+    """A bench trial run on a Ray node: written to a local temporary folder and sent back whole,
+    so the driver writes the same session files without a shared file system."""
+    assert spec.out is not None
+    with tempfile.TemporaryDirectory(prefix="mword-bench-") as scratch:
+        folder = Path(scratch) / spec.out.name  # same name: the session id is the folder's name
+        result = bench_trial(dataclasses.replace(spec, out=folder))
+        files = {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return result, files
+
+
+def unpack_session(spec: TrialSpec, result: TrialResult, files: dict[str, bytes]) -> TrialResult:
+    """Write a packed session under its bench folder, session.json last (it marks the session whole)."""
+    assert spec.out is not None
+    for name in sorted(files, key=lambda n: n == HEADER):
+        path = spec.out / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(files[name])
+    return dataclasses.replace(result, session=str(spec.out))
+
+
+Outcome = TrialResult | str  # the result, or the one-line reason the trial failed
+
+
+def _describe(error: BaseException) -> str:
+    if isinstance(error, MwordError):
+        return str(error)
+    where = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
+    at = f" (at {Path(where.filename).name}:{where.lineno})" if where else ""
+    return f"{type(error).__name__}: {error}{at}"
+
+
+def guarded(trial: Callable[[TrialSpec], TrialResult], spec: TrialSpec) -> tuple[TrialSpec, Outcome]:
+    """Run a trial; a failure becomes its message so the bench records it and goes on."""
+    try:
+        return spec, trial(spec)
+    except Exception as error:  # noqa: BLE001 — any trial failure, bug or not, is recorded, not fatal
+        return spec, _describe(error)
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the driver, which cancels the queue and stops them in one place."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class LocalRunner:
+    """Trials in spawned worker processes (spawn: MuJoCo and the GL context do not survive fork)."""
+
+    def __init__(self, workers: int, trial: Callable[[TrialSpec], TrialResult] = bench_trial) -> None:
+        self.workers, self.trial = workers, trial
+
+    def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
+        pool = get_context("spawn").Pool(min(self.workers, len(specs)), initializer=_ignore_sigint)
+        try:
+            yield from pool.imap_unordered(partial(guarded, self.trial), specs)
+            pool.close()
+        finally:
+            pool.terminate()  # on Ctrl-C: queued trials are dropped, running ones left torn for a rerun
+            pool.join()
+
+
+def _ray_trial(spec: TrialSpec) -> tuple[TrialSpec, Outcome, dict[str, bytes]]:
+    try:
+        result, files = packed_trial(spec)
+        return spec, result, files
+    except Exception as error:  # noqa: BLE001 — as in `guarded`
+        return spec, _describe(error), {}
+
+
+class RayRunner:
+    """The same trials as Ray tasks: a local Ray instance on `workers` CPUs, or the cluster at `address`."""
+
+    def __init__(self, address: str | None, workers: int) -> None:
+        self.address, self.workers = address, workers
+
+    def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
+        import logging
+
+        import ray
+
+        if self.address is None:
+            ray.init(
+                num_cpus=self.workers,
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                log_to_driver=False,
+            )
+        else:
+            ray.init(address=self.address, logging_level=logging.WARNING, log_to_driver=False)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_trial)
+        pending = [remote.remote(spec) for spec in specs]
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                spec, outcome, files = ray.get(ready[0])
+                yield (
+                    spec,
+                    (unpack_session(spec, outcome, files) if isinstance(outcome, TrialResult) else outcome),
+                )
+        finally:
+            for ref in pending:  # Ctrl-C: cancel what has not finished
+                ray.cancel(ref, force=True)
+            ray.shutdown()
+
+
+Runner = LocalRunner | RayRunner
+
+
+def _is_session_folder(folder: Path) -> bool:
+    return all(child.name in SESSION_FILES for child in folder.iterdir())
+
+
+def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
+    """Split the plan into trials already finished in --out and trials to run (torn ones cleared)."""
+    done, todo = [], []
+    for spec in plan.specs():
+        folder = spec.out
+        assert folder is not None
+        if not folder.exists():
+            todo.append(spec)
+            continue
+        if not folder.is_dir() or not _is_session_folder(folder):
+            raise ConfigError(
+                f"{folder} is in the way of a bench session and is not one; move it or use another --out"
+            )
+        try:
+            session = load_session(folder)
+            header = session.header
+            recorded = (
+                header.get("policy"),
+                header.get("task"),
+                header.get("seed"),
+                ((header.get("config") or {}).get("stop") or {}).get("max_steps"),
+            )
+            if recorded != (spec.policy, spec.task, spec.seed, spec.max_steps):
+                raise ConfigError(
+                    f"{folder} holds a trial with policy, task, seed, max steps {recorded}, not this "
+                    f"bench's {(spec.policy, spec.task, spec.seed, spec.max_steps)}; use another --out"
+                )
+            if is_complete(session):
+                done.append(read_result(folder, "bench", spec.max_steps))
+                continue
+        except SessionError:
+            pass
+        shutil.rmtree(folder)  # torn (crash, Ctrl-C, failure): run it again from the start
+        todo.append(spec)
+    return done, todo
+
+
+def human_results(plan: BenchPlan) -> tuple[list[TrialResult], list[Skipped]]:
+    """Console sessions that join the bench: human arms on its tasks and seeds, and the other arm of
+    any side-by-side pair they belong to. Unreadable or empty ones are listed with the reason."""
+    root = plan.human_root
+    if root is None or not root.is_dir():
+        return [], []
+    found: list[TrialResult] = []
+    partners: list[Path] = []
+    skipped: list[Skipped] = []
+    for header in sorted(root.glob(f"*/{HEADER}")):
+        folder = header.parent
+        try:
+            session = load_session(folder)
+        except SessionError as error:
+            skipped.append(Skipped(str(folder), str(error)))
+            continue
+        info = session.header
+        if info.get("task") not in plan.tasks or info.get("seed") not in plan.seeds:
+            continue
+        if info.get("policy") != HUMAN:
+            if info.get("pair_id") or (info.get("outcome") or {}).get("pair_id"):
+                partners.append(folder)
+            continue
+        if len(session.steps) < 2:
+            skipped.append(Skipped(str(folder), "0 steps: the human never acted"))
+            continue
+        try:
+            found.append(read_result(folder, "console", plan.max_steps, plan.target, require_complete=False))
+        except SessionError as error:
+            skipped.append(Skipped(str(folder), str(error)))
+    pair_ids = {r.pair_id for r in found if r.pair_id is not None}
+    for folder in partners:
+        try:
+            result = read_result(folder, "console", plan.max_steps, plan.target, require_complete=False)
+        except SessionError as error:
+            skipped.append(Skipped(str(folder), str(error)))
+            continue
+        if result.pair_id in pair_ids:
+            found.append(result)
+    return found, skipped
+
+
+@dataclass(frozen=True)
+class BenchRun:
+    report: BenchReport
+    interrupted: bool
+
+
+class Progress(Protocol):
+    def start(self, total: int, done: Sequence[TrialResult]) -> None: ...
+
+    def update(self, spec: TrialSpec, outcome: Outcome) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def run_bench(plan: BenchPlan, runner: Runner, progress: Progress | None = None) -> BenchRun:
+    """Run what --out does not hold yet and write the reports; Ctrl-C ends it with what finished."""
+    plan.out.mkdir(parents=True, exist_ok=True)
+    done, todo = resume(plan)
+    humans, skipped = human_results(plan)
+    results: list[TrialResult] = list(done)
+    failed: list[FailedTrial] = []
+    finished = 0
+
+    def report() -> BenchReport:
+        return BenchReport(
+            plan.policies,
+            plan.tasks,
+            plan.seeds,
+            plan.max_steps,
+            plan.target,
+            plan.baseline,
+            tuple(results + humans),
+            tuple(failed),
+            tuple(skipped),
+            len(todo) - finished,
+        )
+
+    interrupted = False
+    if progress is not None:
+        progress.start(len(done) + len(todo), done)
+    try:
+        for spec, outcome in runner.run(todo) if todo else ():
+            finished += 1
+            if isinstance(outcome, TrialResult):
+                results.append(outcome)
+            else:
+                failed.append(FailedTrial(spec.policy, spec.task, spec.seed, outcome, str(spec.out)))
+            if progress is not None:
+                progress.update(spec, outcome)
+            write_reports(report(), plan.out, plot=False)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if progress is not None:
+            progress.close()
+    final = report()
+    write_reports(final, plan.out)
+    return BenchRun(final, interrupted)
+
+
+def default_workers(requested: int | None) -> int:
+    if requested is not None and requested < 1:
+        raise ConfigError(f"--workers {requested}: give at least 1")
+    return requested or max(1, os.cpu_count() or 1)

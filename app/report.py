@@ -1,0 +1,311 @@
+"""The bench's files: results.csv (one row per trial), results.md (Table I plus intervals and paired
+tests) and coverage.png (mean rC per step with CI bands, and the reached-by-step curve).
+
+The markdown is computed from the same TrialResult objects the CSV rows are written from, so its
+numbers are the CSV's, rounded.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import CellSummary, Comparison, comparisons, format_p, method_label, summarize
+from .policies import HUMAN
+from .results import TrialResult
+from .stats import Estimate, Interval, mean_ci, time_to_criterion
+
+CSV_FIELDS = (
+    "source",
+    "policy",
+    "task",
+    "seed",
+    "status",
+    "steps",
+    "reference_coverage",
+    "initial_coverage",
+    "final_coverage",
+    "relative_coverage",
+    "normalized_improvement",
+    "reached_step",
+    "refused",
+    "stop_reason",
+    "pair_id",
+    "pair_arm",
+    "session",
+    "coverages",
+)
+
+
+@dataclass(frozen=True)
+class FailedTrial:
+    policy: str
+    task: str
+    seed: int
+    error: str
+    session: str
+
+
+@dataclass(frozen=True)
+class Skipped:
+    session: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class BenchReport:
+    """Everything the three files show; rewritten whole as trials finish."""
+
+    policies: tuple[str, ...]
+    tasks: tuple[str, ...]
+    seeds: tuple[int, ...]
+    max_steps: int
+    target: float
+    baseline: str
+    results: tuple[TrialResult, ...]
+    failed: tuple[FailedTrial, ...] = ()
+    skipped: tuple[Skipped, ...] = ()
+    pending: int = 0  # trials not (yet) run: still queued, or cancelled by Ctrl-C
+
+    @property
+    def methods(self) -> list[str]:
+        order = {p: i for i, p in enumerate(self.policies)}
+        labels = {method_label(r) for r in self.results}
+        return sorted(labels, key=lambda m: (m == HUMAN, order.get(m, len(order)), m))
+
+
+def write_csv(report: BenchReport, path: Path) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    with open(temporary, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS)
+        writer.writeheader()
+        for r in sorted(report.results, key=lambda r: (r.source, r.policy, r.task, r.seed, r.session)):
+            writer.writerow(
+                {
+                    "source": r.source,
+                    "policy": r.policy,
+                    "task": r.task,
+                    "seed": r.seed,
+                    "status": "ok",
+                    "steps": r.steps,
+                    "reference_coverage": repr(r.reference_coverage),
+                    "initial_coverage": repr(r.initial_coverage),
+                    "final_coverage": repr(r.final_coverage),
+                    "relative_coverage": repr(r.relative_coverage),
+                    "normalized_improvement": ""
+                    if r.normalized_improvement is None
+                    else repr(r.normalized_improvement),
+                    "reached_step": "" if r.reached_step is None else r.reached_step,
+                    "refused": int(r.refused),
+                    "stop_reason": r.stop_reason,
+                    "pair_id": r.pair_id or "",
+                    "pair_arm": r.pair_arm or "",
+                    "session": r.session,
+                    "coverages": " ".join(repr(c) for c in r.coverages),
+                }
+            )
+        for f in report.failed:
+            writer.writerow(
+                {
+                    "source": "bench",
+                    "policy": f.policy,
+                    "task": f.task,
+                    "seed": f.seed,
+                    "status": "failed",
+                    "stop_reason": f"failed: {f.error}",
+                    "session": f.session,
+                }
+            )
+    temporary.replace(path)
+
+
+def _num(value: float, digits: int = 3) -> str:
+    return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _ci(interval: Interval) -> str:
+    return "" if not math.isfinite(interval.low) else f" [{interval.low:.3f}, {interval.high:.3f}]"
+
+
+def _estimate(estimate: Estimate) -> str:
+    return _num(estimate.mean) + _ci(estimate.ci)
+
+
+def _cells(cell: CellSummary | None, budget: int) -> list[str]:
+    if cell is None:
+        return ["–"] * 7
+    ttc = cell.to_criterion
+    return [
+        _num(cell.steps, 2),
+        _num(cell.final_coverage, 4),
+        _estimate(cell.relative_coverage),
+        f"{cell.success.successes}/{cell.success.n}{_ci(cell.success.ci)}",
+        _estimate(cell.normalized_improvement),
+        str(ttc.median) if ttc.median is not None else f"> {budget}",
+        str(cell.refused),
+    ]
+
+
+def table_markdown(report: BenchReport) -> str:
+    budget, target = report.max_steps, report.target
+    summaries = {
+        (m, t): summarize(report.results, m, t, budget) for m in report.methods for t in report.tasks
+    }
+    columns = [
+        "steps",
+        "final coverage",
+        "rC [95 % CI]",
+        f"success rC > {target} [Wilson 95 %]",
+        "norm. improvement [95 % CI]",
+        "median steps to criterion",
+        "refused",
+    ]
+    seeds = _seed_text(report.seeds)
+    lines = [
+        "# Results (shaped like the thesis's Table I)",
+        "",
+        "**Paired design:** every policy runs from the identical initial state per task and seed (the "
+        "seeded simulated state is restored for each trial), so methods are compared seed by seed. "
+        f"Seeds {seeds} ({len(report.seeds)} per task), at most {budget} steps, criterion rC > {target}. "
+        "Human sessions recorded in the console join by task and seed (a side-by-side pair first, else "
+        f"the latest session), scored over the same {budget}-step budget.",
+        "",
+        "n: trials per task; rC = final coverage / flat-reference coverage; normalized improvement = "
+        "(c − c0) / (c_flat − c0); intervals: 95 % bootstrap (BCa) of the mean, Wilson for the success "
+        "rate. Steps to criterion are censored where it was never met (Kaplan–Meier; '> N': fewer than "
+        "half reach it). 'refused': trials ended because the policy could not act (a refused or "
+        "impossible push).",
+        "",
+        "| Method | " + " | ".join(f"{t.capitalize()} {c}" for t in report.tasks for c in columns) + " |",
+        "|---" * (1 + len(columns) * len(report.tasks)) + "|",
+    ]
+    for method in report.methods:
+        n = ", ".join(str(cell.n if (cell := summaries[method, t]) else 0) for t in report.tasks)
+        cells = [c for t in report.tasks for c in _cells(summaries[method, t], budget)]
+        lines.append(f"| {method} (n={n}) | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Reached the criterion by step k (Kaplan–Meier, censored at the last step taken)",
+        "",
+        "| Method | Task | " + " | ".join(f"k={k}" for k in range(budget + 1)) + " |",
+        "|---" * (budget + 3) + "|",
+    ]
+    for (method, task), cell in summaries.items():
+        if cell is not None:
+            curve = " | ".join(f"{v:.2f}" for v in cell.to_criterion.reached_by)
+            lines.append(f"| {method} | {task} | {curve} |")
+    found = comparisons(report.results, report.policies, report.tasks, report.baseline)
+    lines += ["", f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})", ""]
+    if found:
+        lines += [
+            "| Task | a − b | pairs | mean difference [95 % CI] | wins / ties / losses | Wilcoxon p |",
+            "|---|---|---|---|---|---|",
+        ]
+        lines += [_comparison_row(c) for c in found]
+        lines += ["", "**Verdicts**", ""] + [f"- {c.verdict()}" for c in found]
+    else:
+        lines.append("No two methods share a task and seed yet.")
+    if report.failed:
+        lines += [
+            "",
+            f"## Failed trials ({len(report.failed)}; not in the statistics, rerun by the next bench "
+            "with this --out)",
+            "",
+        ] + [f"- {f.policy} {f.task} seed {f.seed}: {f.error}" for f in report.failed]
+    if report.skipped:
+        lines += ["", f"## Skipped human sessions ({len(report.skipped)})", ""]
+        lines += [f"- {s.session}: {s.reason}" for s in report.skipped]
+    if report.pending:
+        lines += [
+            "",
+            f"**Incomplete:** {report.pending} trial(s) not run yet; rerun with the same --out to finish.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _comparison_row(c: Comparison) -> str:
+    d = c.difference
+    return (
+        f"| {c.task} | {c.a} − {c.b} | {d.n} | {d.difference.mean:+.3f}{_ci(d.difference.ci)} | "
+        f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} |"
+    )
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    if seeds and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def plot_coverage(report: BenchReport, path: Path) -> None:
+    """Top: mean rC per step with its 95 % bootstrap band (a trial that stopped keeps its last
+    value). Bottom: the Kaplan–Meier fraction that has met the criterion by each step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    budget, tasks = report.max_steps, report.tasks
+    figure, axes = plt.subplots(2, len(tasks), figsize=(5.5 * len(tasks), 7.5), squeeze=False, sharex=True)
+    steps = np.arange(budget + 1)
+    for column, task in enumerate(tasks):
+        top, bottom = axes[0][column], axes[1][column]
+        for method in report.methods:
+            rows = [r for r in report.results if method_label(r) == method and r.task == task]
+            if not rows:
+                continue
+            runs = np.array(
+                [
+                    np.pad(
+                        np.array(r.coverages[: budget + 1]) / r.reference_coverage,
+                        (0, budget + 1 - min(len(r.coverages), budget + 1)),
+                        mode="edge",
+                    )
+                    for r in rows
+                ]
+            )
+            per_step = [mean_ci(runs[:, k]) for k in steps]
+            mean = np.array([e.mean for e in per_step])
+            (line,) = top.plot(steps, mean, marker="o", label=f"{method} (n={len(rows)})")
+            if len(rows) > 1:
+                top.fill_between(
+                    steps,
+                    [e.ci.low for e in per_step],
+                    [e.ci.high for e in per_step],
+                    color=line.get_color(),
+                    alpha=0.2,
+                )
+            curve = time_to_criterion(
+                [r.reached_step for r in rows], [r.steps for r in rows], budget
+            ).reached_by
+            bottom.step(steps, curve, where="post", color=line.get_color(), label=method)
+        top.axhline(report.target, color="grey", linestyle="--", linewidth=0.8)
+        top.set(title=f"{task} task", ylabel="relative coverage (mean, 95 % CI)")
+        bottom.set(
+            xlabel="step",
+            ylabel=f"reached rC > {report.target} by step",
+            ylim=(-0.02, 1.02),
+            xlim=(0, budget),
+        )
+        for axis in (top, bottom):
+            axis.xaxis.set_major_locator(MaxNLocator(integer=True))
+            axis.grid(alpha=0.3)
+            axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def write_reports(report: BenchReport, out: Path, plot: bool = True) -> None:
+    write_csv(report, out / "results.csv")
+    temporary = out / ".results.md.tmp"
+    temporary.write_text(table_markdown(report), encoding="utf-8")
+    temporary.replace(out / "results.md")
+    if plot and report.results:
+        plot_coverage(report, out / "coverage.png")

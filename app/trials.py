@@ -1,0 +1,56 @@
+"""The one headless trial: `mword trial` runs it in the foreground, `mword bench` in worker processes
+or as Ray tasks. Keeping it one function is what makes a bench trial and a CLI trial the same
+thing, and a Ray run equal to a local one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from perception.errors import ConfigError
+
+TASKS = ("easy", "hard")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """What one trial is: who acts, on which task and seed, for how many steps, written where."""
+
+    policy: str
+    task: str
+    seed: int
+    max_steps: int = 8
+    out: Path | None = None  # the session folder; None: a new one under sessions_root
+    sessions_root: Path = Path("sessions")
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"task {self.task!r}: choose one of {', '.join(TASKS)}")
+        if self.seed < 0:
+            raise ConfigError(f"seed {self.seed}: seeds are whole numbers ≥ 0")
+        if self.max_steps < 1:
+            raise ConfigError(f"max steps {self.max_steps}: a trial needs at least 1 step")
+
+
+def run_trial(spec: TrialSpec, on_step: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run one whole trial on the simulated world and return the engine's summary (contract 3)."""
+    from .backends import sim_backend
+    from .engine import StopRule, TrialConfig, TrialEngine
+    from .policies import make_policy
+
+    config = TrialConfig(stop=StopRule(max_steps=spec.max_steps))
+    policy = make_policy(spec.policy, config.mword, spec.seed)
+    backend = sim_backend()
+    engine = TrialEngine(
+        backend.camera, backend.robot, backend.table, backend.name, config, spec.sessions_root, backend.tasks
+    )
+    try:
+        engine.start_trial(policy.name, spec.task, spec.seed, spec.out)
+        engine.run_policy(policy, on_step=on_step)
+        return engine.summary()
+    finally:
+        engine.close()
+        backend.close()

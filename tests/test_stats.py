@@ -1,0 +1,167 @@
+"""The bench's statistics and report on synthetic trials whose truth is known (no simulator)."""
+
+import csv
+import re
+
+import numpy as np
+import pytest
+
+from app.analysis import compare, human_pairs
+from app.report import BenchReport, FailedTrial, Skipped, write_reports
+from app.results import TrialResult
+from app.stats import mean_ci, paired_difference, success_rate, time_to_criterion
+
+REFERENCE = 0.33
+
+
+def trial(policy, task, seed, rc_per_step, source="bench", stop="step limit", pair=None, session=None):
+    coverages = tuple(REFERENCE * rc for rc in rc_per_step)
+    reached = next((k for k, rc in enumerate(rc_per_step) if rc > 0.99), None)
+    return TrialResult(
+        policy=policy,
+        task=task,
+        seed=seed,
+        steps=len(coverages) - 1,
+        reference_coverage=REFERENCE,
+        initial_coverage=coverages[0],
+        final_coverage=coverages[-1],
+        relative_coverage=coverages[-1] / REFERENCE,
+        normalized_improvement=(coverages[-1] - coverages[0]) / (REFERENCE - coverages[0]),
+        reached_step=reached,
+        stop_reason=stop,
+        source=source,
+        pair_id=pair,
+        pair_arm=None if pair is None else 1,
+        session=session or f"/s/{source}-{policy}-{task}-{seed}",
+        coverages=coverages,
+    )
+
+
+def test_a_true_difference_of_zero_is_covered_95_percent_of_the_time_and_p_is_uniform():
+    rng = np.random.default_rng(7)
+    covered, p_values = 0, []
+    for _ in range(300):
+        base = rng.uniform(0.7, 0.9, 20)
+        result = paired_difference(base + rng.normal(0, 0.13, 20), base + rng.normal(0, 0.13, 20))
+        covered += result.difference.ci.covers(0.0)
+        p_values.append(result.p_value)
+    assert 0.90 <= covered / 300 <= 0.98, covered
+    assert 0.02 <= np.mean(np.array(p_values) < 0.05) <= 0.09  # the test's false-positive rate is its level
+
+
+def test_a_clearly_positive_difference_is_found_and_its_interval_holds_the_truth():
+    rng = np.random.default_rng(3)
+    random_rc = rng.uniform(0.6, 0.9, 20)
+    result = paired_difference(random_rc + 0.12 + rng.normal(0, 0.05, 20), random_rc)
+    assert result.difference.ci.low > 0 and result.difference.ci.covers(0.12)
+    assert result.p_value < 0.001 and result.wins >= 18 and result.n == 20
+
+
+def test_identical_arms_are_all_ties_with_p_one():
+    rc = [0.8, 0.9, 0.95, 0.7]
+    result = paired_difference(rc, list(rc))
+    assert (result.wins, result.ties, result.losses) == (0, 4, 0)
+    assert result.p_value == 1.0 and result.difference.mean == 0 and result.difference.ci.covers(0)
+
+
+def test_wilson_interval_stays_inside_zero_one_at_the_extremes():
+    none, every = success_rate(0, 20), success_rate(20, 20)
+    assert none.ci.low == 0 and 0.1 < none.ci.high < 0.2
+    assert every.ci.high == pytest.approx(1) and 0.8 < every.ci.low < 0.9
+    assert mean_ci([0.5]).ci.low != mean_ci([0.5]).ci.low  # NaN: one value has no interval
+
+
+def test_steps_to_criterion_are_censored_at_the_last_step_taken():
+    # reached at 2 and 3; never within 8 steps; refused (ended) at step 2 without reaching it
+    ttc = time_to_criterion([2, 3, None, None], [2, 3, 8, 2], budget=8)
+    assert (ttc.reached, ttc.censored) == (2, 2)
+    # Kaplan–Meier: 1 of 4 at risk reach it at step 2; then 1 of the 2 still at risk at step 3
+    assert ttc.reached_by[:4] == (0.0, 0.0, 0.25, pytest.approx(0.625))
+    assert ttc.reached_by[8] == pytest.approx(0.625) and ttc.median == 3
+    # counted as failures instead, the refused trial would make it 2/4 = 0.5 by step 3
+    assert time_to_criterion([None, None, 5], [8, 8, 5], budget=8).median is None
+
+
+def synthetic_bench():
+    rng = np.random.default_rng(11)
+    results = []
+    for seed in range(10):
+        for task, gain in (("easy", 0.15), ("hard", 0.0)):
+            start = float(rng.uniform(0.6, 0.8))
+            noise = float(rng.normal(0, 0.02))
+            results.append(trial("random", task, seed, [start, start + 0.05 + noise]))
+            mword = min(start + 0.05 + gain + float(rng.normal(0, 0.02)), 0.98)
+            if task == "easy" and seed % 3 == 0:
+                mword = 0.995  # meets the criterion
+            results.append(
+                trial(
+                    "mword",
+                    task,
+                    seed,
+                    [start, (start + mword) / 2, mword],
+                    stop="mword could not act: refused" if seed == 4 else "step limit",
+                )
+            )
+    return results
+
+
+def test_markdown_numbers_are_the_csvs_and_verdicts_follow_the_truth(tmp_path):
+    results = synthetic_bench()
+    report = BenchReport(
+        ("mword", "random"),
+        ("easy", "hard"),
+        tuple(range(10)),
+        8,
+        0.99,
+        "random",
+        tuple(results),
+        (FailedTrial("mword", "hard", 10, "RuntimeError: boom", "/s/x"),),
+        (Skipped("/s/h", "0 steps: the human never acted"),),
+    )
+    write_reports(report, tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "results.csv", encoding="utf-8")))
+    assert len(rows) == 41 and [r["status"] for r in rows].count("failed") == 1
+    ok = [r for r in rows if r["status"] == "ok"]
+    table = (tmp_path / "results.md").read_text(encoding="utf-8")
+    lines = {line.split(" |")[0]: line for line in table.splitlines() if line.startswith("| mword (n=")}
+    mword_row = lines["| mword (n=10, 10)"].split(" | ")
+    easy = [r for r in ok if r["policy"] == "mword" and r["task"] == "easy"]
+    assert mword_row[2] == f"{np.mean([float(r['final_coverage']) for r in easy]):.4f}"
+    assert mword_row[3].startswith(f"{np.mean([float(r['relative_coverage']) for r in easy]):.3f} [")
+    successes = sum(r["reached_step"] != "" for r in easy)
+    assert mword_row[4].startswith(f"{successes}/10 [") and successes == 4  # seeds 0, 3, 6, 9 reach 0.995
+    assert mword_row[7] == "1"  # seed 4 was refused
+
+    def rc(policy, task):
+        return {
+            r["seed"]: float(r["relative_coverage"]) for r in ok if (r["policy"], r["task"]) == (policy, task)
+        }
+
+    for task in ("easy", "hard"):
+        a, b = rc("mword", task), rc("random", task)
+        mean = np.mean([a[s] - b[s] for s in a])
+        assert f"| {task} | mword − random | 10 | {mean:+.3f} [" in table
+    assert re.search(
+        r"- mword beats random on easy: \+0\.\d{3} rC, 95 % CI \[0\.\d{3}, 0\.\d{3}\], better on 10/10", table
+    )
+    assert "mword does not clearly beat random on hard" in table
+    assert "mword hard seed 10: RuntimeError: boom" in table and "/s/h: 0 steps" in table
+    assert (tmp_path / "coverage.png").stat().st_size > 10_000
+
+
+def test_a_human_arm_pairs_through_its_side_by_side_pair_first_then_the_latest_session():
+    bench = [trial("mword", "easy", s, [0.7, 0.9]) for s in (0, 1, 2)]
+    humans = [
+        trial("human", "easy", 0, [0.7, 0.8], source="console", pair="p1", session="/c/2026-01-human"),
+        trial("mword", "easy", 0, [0.7, 0.85], source="console", pair="p1", session="/c/2026-01-mword"),
+        trial("human", "easy", 1, [0.7, 0.75], source="console", session="/c/2026-01-h1"),
+        trial("human", "easy", 1, [0.7, 0.95], source="console", session="/c/2026-02-h1"),
+    ]
+    pairs = human_pairs(bench + humans, "mword", "easy")
+    assert sorted(pairs) == [0, 1]
+    assert pairs[0][0].source == "console"  # the console's own mWORD arm, not the bench trial
+    assert pairs[1][1].session == "/c/2026-02-h1"  # the latest human session on seed 1
+    comparison = compare(bench + humans, "mword", "human", "easy")
+    assert comparison is not None and comparison.difference.difference.mean == pytest.approx(
+        (0.05 - 0.05) / 2
+    )
