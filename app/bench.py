@@ -15,9 +15,10 @@ import signal
 import tempfile
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from functools import partial
-from multiprocessing import get_context
+from multiprocessing import active_children, get_context
 from pathlib import Path
 from typing import Protocol
 
@@ -26,7 +27,7 @@ from perception.errors import ConfigError, MwordError
 from .engine import StopRule
 from .policies import HUMAN
 from .report import BenchReport, FailedTrial, Skipped, write_reports
-from .results import TrialResult, is_complete, read_result
+from .results import TrialResult, is_complete, read_result, recorded_stop_rule
 from .session import FRAMES, HEADER, STEPS, SessionError, load_session
 from .trials import TASKS, TrialSpec, run_trial
 
@@ -177,13 +178,23 @@ class LocalRunner:
         self.workers, self.trial = workers, trial
 
     def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
-        pool = get_context("spawn").Pool(min(self.workers, len(specs)), initializer=_ignore_sigint)
+        pool = ProcessPoolExecutor(min(self.workers, len(specs)), get_context("spawn"), _ignore_sigint)
+        futures = {pool.submit(guarded, self.trial, spec): spec for spec in specs}
         try:
-            yield from pool.imap_unordered(partial(guarded, self.trial), specs)
-            pool.close()
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except BrokenProcessPool as error:  # a worker died (a crash in native code)
+                    yield futures[future], f"the worker process died ({error})"
+        except BaseException:
+            # Ctrl-C (or the caller stopped): drop the queue and stop the running trials, which are left
+            # torn for a rerun; the worker processes are this process's only multiprocessing children.
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in active_children():
+                child.terminate()
+            raise
         finally:
-            pool.terminate()  # on Ctrl-C: queued trials are dropped, running ones left torn for a rerun
-            pool.join()
+            pool.shutdown(wait=True)
 
 
 def _ray_trial(spec: TrialSpec) -> tuple[TrialSpec, Outcome, dict[str, bytes]]:
@@ -215,15 +226,19 @@ class RayRunner:
         else:
             ray.init(address=self.address, logging_level=logging.WARNING, log_to_driver=False)
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_trial)
-        pending = [remote.remote(spec) for spec in specs]
+        submitted = {remote.remote(spec): spec for spec in specs}
+        pending = list(submitted)
         try:
             while pending:
                 ready, pending = ray.wait(pending, num_returns=1)
-                spec, outcome, files = ray.get(ready[0])
-                yield (
-                    spec,
-                    (unpack_session(spec, outcome, files) if isinstance(outcome, TrialResult) else outcome),
-                )
+                try:
+                    spec, outcome, files = ray.get(ready[0])
+                except ray.exceptions.RayError as error:  # the task's worker or node died
+                    yield submitted[ready[0]], f"the Ray task died ({type(error).__name__}: {error})"
+                    continue
+                if isinstance(outcome, TrialResult):
+                    outcome = unpack_session(spec, outcome, files)
+                yield spec, outcome
         finally:
             for ref in pending:  # Ctrl-C: cancel what has not finished
                 ray.cancel(ref, force=True)
@@ -253,11 +268,12 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
         try:
             session = load_session(folder)
             header = session.header
+            budget = recorded_stop_rule(header)[1]
             recorded = (
                 header.get("policy"),
                 header.get("task"),
                 header.get("seed"),
-                ((header.get("config") or {}).get("stop") or {}).get("max_steps"),
+                spec.max_steps if budget is None else budget,
             )
             if recorded != (spec.policy, spec.task, spec.seed, spec.max_steps):
                 raise ConfigError(

@@ -47,14 +47,15 @@ def normalized_improvement(initial: float, final: float, reference: float) -> fl
     return (final - initial) / (reference - initial) if reference - initial > 1e-9 else None
 
 
-def _stop_rule(header: dict[str, Any]) -> tuple[float, int | None]:
+def recorded_stop_rule(header: dict[str, Any]) -> tuple[float, int | None]:
+    """The session's (rC target, step budget) as recorded in its config; the budget may be absent."""
     stop = (header.get("config") or {}).get("stop") or {}
     return float(stop.get("target_relative_coverage", DEFAULT_TARGET)), stop.get("max_steps")
 
 
 def derived_stop_reason(session: Session) -> str | None:
     """The stop reason of a session without an outcome, or None when its stop rule had not fired."""
-    target, max_steps = _stop_rule(session.header)
+    target, max_steps = recorded_stop_rule(session.header)
     coverages, reference = session.coverages, float(session.header["reference_coverage"])
     if coverages and coverages[-1] / reference > target:
         return f"flat: relative coverage {coverages[-1] / reference:.3f} > {target}"

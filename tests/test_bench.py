@@ -14,12 +14,13 @@ import pytest
 
 from app.actions import PixelAction
 from app.backends import sim_backend
-from app.bench import BenchPlan, LocalRunner, run_bench
+from app.bench import BenchPlan, LocalRunner, resume, run_bench
 from app.cli import main
 from app.engine import TrialEngine
 from app.results import TrialResult, is_complete, read_result
 from app.session import SessionError, load_session
 from app.trials import TrialSpec
+from perception.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -199,14 +200,14 @@ def test_bad_bench_and_trial_arguments_are_one_line_errors(argv, message, capsys
     assert not (tmp_path / "out").exists()
 
 
-def write_session(folder: Path, coverages, outcome=None, max_steps=8):
+def write_session(folder: Path, coverages, outcome=None, max_steps=8, seed=3):
     folder.mkdir(parents=True)
     header = {
         "format_version": 1,
         "id": folder.name,
         "policy": "mword",
         "task": "easy",
-        "seed": 3,
+        "seed": seed,
         "reference_coverage": 0.4,
         "config": {"stop": {"target_relative_coverage": 0.99, "max_steps": max_steps}},
     }
@@ -237,3 +238,12 @@ def test_a_session_is_complete_by_its_outcome_or_else_by_its_stop_rule(tmp_path)
     with pytest.raises(SessionError, match="did not finish"):
         read_result(tmp_path / "torn", "bench")
     assert read_result(tmp_path / "torn", "console", require_complete=False).steps == 1
+
+
+def test_a_rerun_with_another_budget_into_the_same_out_is_refused_before_any_work(tmp_path):
+    write_session(tmp_path / "sessions" / "mword-easy-seed3", [0.3, 0.32], max_steps=8)
+    write_session(tmp_path / "sessions" / "mword-easy-seed4", [0.3, 0.32], max_steps=1, seed=4)
+    with pytest.raises(ConfigError, match="mword-easy-seed3 holds a trial with .* 8"):
+        resume(BenchPlan(("mword",), ("easy",), (3,), tmp_path, max_steps=1))
+    done, todo = resume(BenchPlan(("mword",), ("easy",), (4, 5), tmp_path, max_steps=1))
+    assert [r.seed for r in done] == [4] and [s.seed for s in todo] == [5]
