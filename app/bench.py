@@ -27,7 +27,7 @@ from perception.errors import ConfigError, MwordError
 from .engine import StopRule
 from .policies import HUMAN
 from .report import BenchReport, FailedTrial, Skipped, write_reports
-from .results import TrialResult, is_complete, read_result, recorded_stop_rule
+from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .session import FRAMES, HEADER, STEPS, SessionError, load_session
 from .trials import TASKS, TrialSpec, run_trial
 
@@ -123,7 +123,7 @@ def bench_trial(spec: TrialSpec) -> TrialResult:
     """One bench trial in this process: run it, then read its result back from the session."""
     assert spec.out is not None
     run_trial(spec)
-    return read_result(spec.out, "bench", spec.max_steps)
+    return session_result(load_session(spec.out), "bench", spec.max_steps)
 
 
 def packed_trial(spec: TrialSpec) -> tuple[TrialResult, dict[str, bytes]]:
@@ -281,7 +281,7 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
                     f"bench's {(spec.policy, spec.task, spec.seed, spec.max_steps)}; use another --out"
                 )
             if is_complete(session):
-                done.append(read_result(folder, "bench", spec.max_steps))
+                done.append(session_result(session, "bench", spec.max_steps))
                 continue
         except SessionError:
             pass
@@ -296,8 +296,7 @@ def human_results(plan: BenchPlan) -> tuple[list[TrialResult], list[Skipped]]:
     root = plan.human_root
     if root is None or not root.is_dir():
         return [], []
-    found: list[TrialResult] = []
-    partners: list[Path] = []
+    arms: list[TrialResult] = []
     skipped: list[Skipped] = []
     for header in sorted(root.glob(f"*/{HEADER}")):
         folder = header.parent
@@ -309,27 +308,21 @@ def human_results(plan: BenchPlan) -> tuple[list[TrialResult], list[Skipped]]:
         info = session.header
         if info.get("task") not in plan.tasks or info.get("seed") not in plan.seeds:
             continue
-        if info.get("policy") != HUMAN:
-            if info.get("pair_id") or (info.get("outcome") or {}).get("pair_id"):
-                partners.append(folder)
-            continue
-        if len(session.steps) < 2:
-            skipped.append(Skipped(str(folder), "0 steps: the human never acted"))
-            continue
-        try:
-            found.append(read_result(folder, "console", plan.max_steps, plan.target, require_complete=False))
-        except SessionError as error:
-            skipped.append(Skipped(str(folder), str(error)))
-    pair_ids = {r.pair_id for r in found if r.pair_id is not None}
-    for folder in partners:
-        try:
-            result = read_result(folder, "console", plan.max_steps, plan.target, require_complete=False)
-        except SessionError as error:
-            skipped.append(Skipped(str(folder), str(error)))
-            continue
-        if result.pair_id in pair_ids:
-            found.append(result)
-    return found, skipped
+        outcome = session.outcome or {}
+        if info.get("policy") != HUMAN and not (info.get("pair_id") or outcome.get("pair_id")):
+            continue  # a policy's console session outside any pair: the bench runs its own
+        actors = set(outcome.get("actors") or info.get("actors") or [info.get("policy")])
+        if len(actors) > 1:
+            skipped.append(Skipped(str(folder), f"mixed actors ({', '.join(sorted(actors))}): not one arm"))
+        elif len(session.steps) < 2:
+            skipped.append(Skipped(str(folder), "0 steps: nobody acted"))
+        else:
+            arms.append(
+                session_result(session, "console", plan.max_steps, plan.target, require_complete=False)
+            )
+    humans = [r for r in arms if r.policy == HUMAN]
+    pair_ids = {r.pair_id for r in humans if r.pair_id is not None}
+    return humans + [r for r in arms if r.policy != HUMAN and r.pair_id in pair_ids], skipped
 
 
 @dataclass(frozen=True)

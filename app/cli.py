@@ -13,8 +13,8 @@ from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_ov
 from perception.errors import USER_ERRORS, ConfigError
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
+from robot.image_files import read_image, write_image
 
-from .imageio import read_image, write_image
 from .trials import TASKS
 
 
@@ -45,7 +45,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     spec = TrialSpec(args.policy, args.task, args.seed, args.max_steps, Path(args.out) if args.out else None,
                      Path(args.sessions))
     summary = run_trial(spec, on_step=lambda r: print(
-        f"step {r['step']}: coverage {r['coverage']:.4f} rC {r['relative_coverage']:.3f}", file=sys.stderr))
+        f"step {r.step}: coverage {r.coverage:.4f} rC {r.relative_coverage:.3f}", file=sys.stderr))
     print(json.dumps(summary))
     return 0
 
@@ -66,22 +66,22 @@ def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     from robot.live import LiveCamera
 
-    from .backends import choose_backend
+    from robot.rig import RigRequest, open_rig
+
     from .console import Console
     from .engine import TrialEngine
 
-    backend = choose_backend(args.backend, args.camera, args.robot_host, lambda line: print(line, file=sys.stderr),
-                             args.robot_config, args.calibration)
-    backend.camera = LiveCamera(backend.camera)
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=Path(args.sessions),
-                         tasks=backend.tasks)
-    if backend.tasks is not None:
-        backend.tasks.load(args.task, args.seed)
+    request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
+    rig = open_rig(request, lambda line: print(line, file=sys.stderr))
+    rig.camera = LiveCamera(rig.camera)
+    engine = TrialEngine(rig, sessions_root=Path(args.sessions))
+    if rig.tasks is not None:
+        rig.tasks.load(args.task, args.seed)
     engine.observe()
-    console = Console(backend, engine, args.host, args.port, args.task, args.seed)
-    print(f"mword console on http://{args.host}:{console.server.get_port()} ({backend.name}); Ctrl-C to stop",
+    console = Console(rig, engine, args.host, args.port, args.task, args.seed)
+    print(f"mword console on http://{args.host}:{console.server.get_port()} ({rig.name}); Ctrl-C to stop",
           file=sys.stderr, flush=True)
-    return _serve_until_interrupted(console.stop, engine.close, backend.close)
+    return _serve_until_interrupted(console.stop, engine.close, rig.close)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .engine import normalized_improvement
 from .session import Session, SessionError, load_session
 
 DEFAULT_TARGET = 0.99  # the thesis's rC threshold (engine.StopRule's default)
@@ -42,11 +43,6 @@ class TrialResult:
         return REFUSED in self.stop_reason
 
 
-def normalized_improvement(initial: float, final: float, reference: float) -> float | None:
-    """SoftGym's (c − c0) / (c_flat − c0); undefined when the cloth started flat."""
-    return (final - initial) / (reference - initial) if reference - initial > 1e-9 else None
-
-
 def recorded_stop_rule(header: dict[str, Any]) -> tuple[float, int | None]:
     """The session's (rC target, step budget) as recorded in its config; the budget may be absent."""
     stop = (header.get("config") or {}).get("stop") or {}
@@ -75,11 +71,22 @@ def read_result(
     target: float = DEFAULT_TARGET,
     require_complete: bool = True,
 ) -> TrialResult:
+    """The result of the session in `folder` (see `session_result`)."""
+    return session_result(load_session(folder), source, budget, target, require_complete)
+
+
+def session_result(
+    session: Session,
+    source: str,
+    budget: int | None = None,
+    target: float = DEFAULT_TARGET,
+    require_complete: bool = True,
+) -> TrialResult:
     """A session's result, scored over at most `budget` steps against the rC `target`.
 
-    Raises SessionError for an unreadable or empty session, and (with `require_complete`) a torn one.
+    Raises SessionError for an empty session, and (with `require_complete`) a torn one.
     """
-    session = load_session(folder)
+    folder = session.folder
     if not session.steps:
         raise SessionError(f"{folder}: no steps recorded")
     header = session.header
@@ -108,7 +115,7 @@ def read_result(
         initial_coverage=coverages[0],
         final_coverage=coverages[-1],
         relative_coverage=relative[-1],
-        normalized_improvement=normalized_improvement(coverages[0], coverages[-1], reference),
+        normalized_improvement=normalized_improvement(coverages[-1], coverages[0], reference),
         reached_step=reached,
         stop_reason=str(stop_reason),
         source=source,

@@ -8,9 +8,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from perception.errors import ConfigError
+
+if TYPE_CHECKING:
+    from .session import StepRecord
 
 TASKS = ("easy", "hard")
 
@@ -35,22 +38,20 @@ class TrialSpec:
             raise ConfigError(f"max steps {self.max_steps}: a trial needs at least 1 step")
 
 
-def run_trial(spec: TrialSpec, on_step: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = None) -> dict[str, Any]:
     """Run one whole trial on the simulated world and return the engine's summary (contract 3)."""
-    from .backends import sim_backend
+    from robot.sim.rig import open_sim_rig
+
     from .engine import StopRule, TrialConfig, TrialEngine
-    from .policies import make_policy
+    from .policies import PolicyContext, make_policy
 
     config = TrialConfig(stop=StopRule(max_steps=spec.max_steps))
-    policy = make_policy(spec.policy, config.mword, spec.seed)
-    backend = sim_backend()
-    engine = TrialEngine(
-        backend.camera, backend.robot, backend.table, backend.name, config, spec.sessions_root, backend.tasks
-    )
-    try:
-        engine.start_trial(policy.name, spec.task, spec.seed, spec.out)
-        engine.run_policy(policy, on_step=on_step)
-        return engine.summary()
-    finally:
-        engine.close()
-        backend.close()
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, config, spec.sessions_root)
+        try:
+            policy = make_policy(spec.policy, PolicyContext(config.mword, spec.seed, rig))
+            engine.start_trial(policy.name, spec.task, spec.seed, spec.out)
+            engine.run_policy(policy, on_step=on_step)
+            return engine.summary()
+        finally:
+            engine.close()

@@ -13,7 +13,6 @@ import cv2
 import pytest
 
 from app.actions import PixelAction
-from app.backends import sim_backend
 from app.bench import BenchPlan, LocalRunner, resume, run_bench
 from app.cli import main
 from app.engine import TrialEngine
@@ -21,25 +20,23 @@ from app.results import TrialResult, is_complete, read_result
 from app.session import SessionError, load_session
 from app.trials import TrialSpec
 from perception.errors import ConfigError
+from robot.sim.rig import open_sim_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def record_human_sessions(root: Path) -> None:
     """One real human session (easy, seed 0, one push), a copy of it cut to 0 steps, and garbage."""
-    backend = sim_backend()
-    engine = TrialEngine(
-        backend.camera, backend.robot, backend.table, backend.name, sessions_root=root, tasks=backend.tasks
-    )
-    try:
-        trial = engine.start_trial("human", "easy", 0)
-        result = engine.last.result
-        engine.execute(
-            PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px)
-        )
-    finally:
-        engine.close()
-        backend.close()
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, sessions_root=root)
+        try:
+            trial = engine.start_trial("human", "easy", 0)
+            result = engine.last.result
+            engine.execute(
+                PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px)
+            )
+        finally:
+            engine.close()
     empty = root / "human-empty"
     shutil.copytree(trial.folder, empty)
     steps = (empty / "steps.jsonl").read_text().splitlines()
@@ -97,7 +94,7 @@ def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the
         "Paired design",
         "| easy | mword − random | 2 |",
         "| easy | mword − human | 1 |",
-        "human-empty: 0 steps",
+        "human-empty: 0 steps: nobody acted",
         "broken: ",
         "not valid JSON",
     ]:
