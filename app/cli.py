@@ -200,12 +200,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=cmd_serve)
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
-    p.add_argument("--policies", default="mword,random", help="comma-separated (default mword,random)")
+    names = ",".join(name for name in available_policies() if name != "human")
+    p.add_argument("--policies", default="mword,random", help=f"comma-separated: {names} (default mword,random)")
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
     p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
-    p.add_argument("--max-steps", type=int, default=8)
+    p.add_argument("--max-steps", type=int, default=8, help="step budget per trial (default 8)")
     p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
-    p.add_argument("--workers", type=int, default=None, help="parallel trials (default: cores)")
+    p.add_argument("--workers", type=int, default=None, help="parallel trials (default: cores; with --ray "
+                   "ADDRESS the cluster decides)")
     p.add_argument("--ray", nargs="?", const=None, default=False, metavar="ADDRESS",
                    help="run the trials as Ray tasks: a local Ray instance, or the cluster at ADDRESS")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
