@@ -201,7 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
     names = ",".join(name for name in available_policies() if name != "human")
-    p.add_argument("--policies", default="mword,random", help=f"comma-separated: {names} (default mword,random)")
+    p.add_argument("--policies", default="mword,random",
+                   help=f"comma-separated of {names} (default mword,random)")
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
     p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
     p.add_argument("--max-steps", type=int, default=8, help="step budget per trial (default 8)")
