@@ -1,35 +1,29 @@
 """`mword bench`: policies × tasks × seeds, run as worker processes or Ray tasks, resumable.
 
 Each trial is `app.trials.run_trial` writing `<out>/sessions/<policy>-<task>-seed<seed>/`. A rerun
-into the same --out keeps the sessions that finished and reruns torn ones; results.csv is rewritten
-after every finished trial, results.md and coverage.png when the run ends (also on Ctrl-C, which
-cancels the queued trials). A trial that fails is recorded as failed and the others go on.
+into the same --out keeps the sessions that finished and reruns torn ones; results.csv and
+results.md are rewritten after every finished trial, coverage.png when the run ends (also on Ctrl-C,
+which cancels the queued trials). A trial that fails is recorded as failed and the others go on.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import shutil
-import signal
-import tempfile
-import traceback
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Sequence
 from dataclasses import dataclass
-from multiprocessing import active_children, get_context
 from pathlib import Path
 from typing import Protocol
 
-from perception.errors import ConfigError, MwordError
+from perception.errors import ConfigError
 
 from .engine import StopRule
 from .policies import HUMAN
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
+from .runners import Outcome, Runner
 from .session import FRAMES, HEADER, STEPS, SessionError, load_session
-from .trials import TASKS, TrialSpec, run_trial
+from .trials import TASKS, TrialSpec
 
 SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
 
@@ -117,135 +111,6 @@ class BenchPlan:
             for t in self.tasks
             for s in self.seeds
         ]
-
-
-def bench_trial(spec: TrialSpec) -> TrialResult:
-    """One bench trial in this process: run it, then read its result back from the session."""
-    assert spec.out is not None
-    run_trial(spec)
-    return session_result(load_session(spec.out), "bench", spec.max_steps)
-
-
-def packed_trial(spec: TrialSpec) -> tuple[TrialResult, dict[str, bytes]]:
-    """A bench trial run on a Ray node: written to a local temporary folder and sent back whole,
-    so the driver writes the same session files without a shared file system."""
-    assert spec.out is not None
-    with tempfile.TemporaryDirectory(prefix="mword-bench-") as scratch:
-        folder = Path(scratch) / spec.out.name  # same name: the session id is the folder's name
-        result = bench_trial(dataclasses.replace(spec, out=folder))
-        files = {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
-    return result, files
-
-
-def unpack_session(spec: TrialSpec, result: TrialResult, files: dict[str, bytes]) -> TrialResult:
-    """Write a packed session under its bench folder, session.json last (it marks the session whole)."""
-    assert spec.out is not None
-    for name in sorted(files, key=lambda n: n == HEADER):
-        path = spec.out / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(files[name])
-    return dataclasses.replace(result, session=str(spec.out))
-
-
-Outcome = TrialResult | str  # the result, or the one-line reason the trial failed
-
-
-def _describe(error: BaseException) -> str:
-    if isinstance(error, MwordError):
-        return str(error)
-    where = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
-    at = f" (at {Path(where.filename).name}:{where.lineno})" if where else ""
-    return f"{type(error).__name__}: {error}{at}"
-
-
-def guarded(trial: Callable[[TrialSpec], TrialResult], spec: TrialSpec) -> tuple[TrialSpec, Outcome]:
-    """Run a trial; a failure becomes its message so the bench records it and goes on."""
-    try:
-        return spec, trial(spec)
-    except Exception as error:  # noqa: BLE001 — any trial failure, bug or not, is recorded, not fatal
-        return spec, _describe(error)
-
-
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the driver, which cancels the queue and stops them in one place."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class LocalRunner:
-    """Trials in spawned worker processes (spawn: MuJoCo and the GL context do not survive fork)."""
-
-    def __init__(self, workers: int, trial: Callable[[TrialSpec], TrialResult] = bench_trial) -> None:
-        self.workers, self.trial = workers, trial
-
-    def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
-        pool = ProcessPoolExecutor(min(self.workers, len(specs)), get_context("spawn"), _ignore_sigint)
-        futures = {pool.submit(guarded, self.trial, spec): spec for spec in specs}
-        try:
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except BrokenProcessPool as error:  # a worker died (a crash in native code)
-                    yield futures[future], f"the worker process died ({error})"
-        except BaseException:
-            # Ctrl-C (or the caller stopped): drop the queue and stop the running trials, which are left
-            # torn for a rerun; the worker processes are this process's only multiprocessing children.
-            pool.shutdown(wait=False, cancel_futures=True)
-            for child in active_children():
-                child.terminate()
-            raise
-        finally:
-            pool.shutdown(wait=True)
-
-
-def _ray_trial(spec: TrialSpec) -> tuple[TrialSpec, Outcome, dict[str, bytes]]:
-    try:
-        result, files = packed_trial(spec)
-        return spec, result, files
-    except Exception as error:  # noqa: BLE001 — as in `guarded`
-        return spec, _describe(error), {}
-
-
-class RayRunner:
-    """The same trials as Ray tasks: a local Ray instance on `workers` CPUs, or the cluster at `address`."""
-
-    def __init__(self, address: str | None, workers: int) -> None:
-        self.address, self.workers = address, workers
-
-    def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
-        import logging
-
-        import ray
-
-        if self.address is None:
-            ray.init(
-                num_cpus=self.workers,
-                include_dashboard=False,
-                logging_level=logging.WARNING,
-                log_to_driver=False,
-            )
-        else:
-            ray.init(address=self.address, logging_level=logging.WARNING, log_to_driver=False)
-        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_trial)
-        submitted = {remote.remote(spec): spec for spec in specs}
-        pending = list(submitted)
-        try:
-            while pending:
-                ready, pending = ray.wait(pending, num_returns=1)
-                try:
-                    spec, outcome, files = ray.get(ready[0])
-                except ray.exceptions.RayError as error:  # the task's worker or node died
-                    yield submitted[ready[0]], f"the Ray task died ({type(error).__name__}: {error})"
-                    continue
-                if isinstance(outcome, TrialResult):
-                    outcome = unpack_session(spec, outcome, files)
-                yield spec, outcome
-        finally:
-            for ref in pending:  # Ctrl-C: cancel what has not finished
-                ray.cancel(ref, force=True)
-            ray.shutdown()
-
-
-Runner = LocalRunner | RayRunner
 
 
 def _is_session_folder(folder: Path) -> bool:

@@ -85,8 +85,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import BenchPlan, LocalRunner, RayRunner, default_workers, run_bench
+    from .bench import BenchPlan, default_workers, run_bench
     from .progress import ProgressBar
+    from .runners import LocalRunner, RayRunner
 
     plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
                            args.baseline, Path(args.sessions))

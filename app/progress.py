@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 from tqdm import tqdm
 
-from .bench import Outcome
 from .results import TrialResult
+from .runners import Outcome
 from .trials import TrialSpec
 
 

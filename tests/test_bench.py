@@ -13,10 +13,11 @@ import cv2
 import pytest
 
 from app.actions import PixelAction
-from app.bench import BenchPlan, LocalRunner, resume, run_bench
+from app.bench import BenchPlan, resume, run_bench
 from app.cli import main
 from app.engine import TrialEngine
 from app.results import TrialResult, is_complete, read_result
+from app.runners import LocalRunner
 from app.session import SessionError, load_session
 from app.trials import TrialSpec
 from perception.errors import ConfigError

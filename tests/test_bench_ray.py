@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from app.bench import BenchPlan, LocalRunner, RayRunner, run_bench
+from app.bench import BenchPlan, run_bench
+from app.runners import LocalRunner, RayRunner
 
 pytest.importorskip("ray")
 
