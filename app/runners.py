@@ -16,11 +16,12 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import active_children, get_context
 from pathlib import Path
+from typing import Any, TypeVar
 
 from perception.errors import MwordError
 
-from .results import TrialResult, session_result
-from .session import HEADER, load_session
+from .results import TrialResult, read_result
+from .session import HEADER
 from .trials import TrialSpec, run_trial
 
 
@@ -28,7 +29,7 @@ def bench_trial(spec: TrialSpec) -> TrialResult:
     """One bench trial in this process: run it, then read its result back from the session."""
     assert spec.out is not None
     run_trial(spec)
-    return session_result(load_session(spec.out), "bench", spec.max_steps)
+    return read_result(spec.out, "bench", spec.max_steps)
 
 
 def packed_trial(spec: TrialSpec) -> tuple[TrialResult, dict[str, bytes]]:
@@ -53,6 +54,7 @@ def unpack_session(spec: TrialSpec, result: TrialResult, files: dict[str, bytes]
 
 
 Outcome = TrialResult | str  # the result, or the one-line reason the trial failed
+T = TypeVar("T")
 
 
 def _describe(error: BaseException) -> str:
@@ -63,7 +65,7 @@ def _describe(error: BaseException) -> str:
     return f"{type(error).__name__}: {error}{at}"
 
 
-def guarded(trial: Callable[[TrialSpec], TrialResult], spec: TrialSpec) -> tuple[TrialSpec, Outcome]:
+def guarded(trial: Callable[[TrialSpec], T], spec: TrialSpec) -> tuple[TrialSpec, T | str]:
     """Run a trial; a failure becomes its message so the bench records it and goes on."""
     try:
         return spec, trial(spec)
@@ -102,14 +104,6 @@ class LocalRunner:
             pool.shutdown(wait=True)
 
 
-def _ray_trial(spec: TrialSpec) -> tuple[TrialSpec, Outcome, dict[str, bytes]]:
-    try:
-        result, files = packed_trial(spec)
-        return spec, result, files
-    except Exception as error:  # noqa: BLE001 — as in `guarded`
-        return spec, _describe(error), {}
-
-
 class RayRunner:
     """The same trials as Ray tasks: a local Ray instance on `workers` CPUs, or the cluster at `address`."""
 
@@ -130,20 +124,18 @@ class RayRunner:
             )
         else:
             ray.init(address=self.address, logging_level=logging.WARNING, log_to_driver=False)
-        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_trial)
-        submitted = {remote.remote(spec): spec for spec in specs}
+        remote: Any = ray.remote(num_cpus=1, max_retries=0)(guarded)
+        submitted = {remote.remote(packed_trial, spec): spec for spec in specs}
         pending = list(submitted)
         try:
             while pending:
                 ready, pending = ray.wait(pending, num_returns=1)
                 try:
-                    spec, outcome, files = ray.get(ready[0])
+                    spec, packed = ray.get(ready[0])
                 except ray.exceptions.RayError as error:  # the task's worker or node died
                     yield submitted[ready[0]], f"the Ray task died ({type(error).__name__}: {error})"
                     continue
-                if isinstance(outcome, TrialResult):
-                    outcome = unpack_session(spec, outcome, files)
-                yield spec, outcome
+                yield spec, packed if isinstance(packed, str) else unpack_session(spec, *packed)
         finally:
             for ref in pending:  # Ctrl-C: cancel what has not finished
                 ray.cancel(ref, force=True)
