@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import CellSummary, Comparison, comparisons, format_p, method_label, summarize
+from .analysis import SIGNIFICANCE, CellSummary, Comparison, comparisons, format_p, method_label, summarize
 from .policies import HUMAN
 from .results import TrialResult
 from .stats import Estimate, Interval, mean_ci, time_to_criterion
@@ -200,7 +200,15 @@ def table_markdown(report: BenchReport) -> str:
             curve = " | ".join(f"{v:.2f}" for v in cell.to_criterion.reached_by)
             lines.append(f"| {method} | {task} | {curve} |")
     found = comparisons(report.results, report.policies, report.tasks, report.baseline)
-    lines += ["", f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})", ""]
+    lines += [
+        "",
+        f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})",
+        "",
+        f"A verdict says one method beats another only when the 95 % bootstrap CI of the mean difference "
+        f"excludes 0 and the Wilcoxon signed-rank p < {SIGNIFICANCE} (two-sided, ties dropped); with n "
+        "untied seeds the smallest possible p is 2/2ⁿ (0.125 at 4 seeds, 0.002 at 10).",
+        "",
+    ]
     if found:
         lines += [
             "| Task | a − b | pairs | mean difference [95 % CI] | wins / ties / losses | Wilcoxon p |",
