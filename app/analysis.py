@@ -52,8 +52,14 @@ class CellSummary:
     refused: int
 
 
+def trial_order(result: TrialResult) -> tuple[int, str]:
+    """Seed order: the bootstrap resamples by position, so the order trials finished in (which differs
+    between worker processes and Ray) must not reach it."""
+    return result.seed, result.session
+
+
 def summarize(results: Sequence[TrialResult], method: str, task: str, budget: int) -> CellSummary | None:
-    rows = [r for r in results if method_label(r) == method and r.task == task]
+    rows = sorted((r for r in results if method_label(r) == method and r.task == task), key=trial_order)
     if not rows:
         return None
     return CellSummary(

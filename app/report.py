@@ -15,7 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import SIGNIFICANCE, CellSummary, Comparison, comparisons, format_p, method_label, summarize
+from .analysis import (
+    SIGNIFICANCE,
+    CellSummary,
+    Comparison,
+    comparisons,
+    format_p,
+    method_label,
+    summarize,
+    trial_order,
+)
 from .policies import HUMAN
 from .results import TrialResult
 from .stats import Estimate, Interval, mean_ci, time_to_criterion
@@ -265,7 +274,9 @@ def plot_coverage(report: BenchReport, path: Path) -> None:
     for column, task in enumerate(tasks):
         top, bottom = axes[0][column], axes[1][column]
         for method in report.methods:
-            rows = [r for r in report.results if method_label(r) == method and r.task == task]
+            rows = sorted(
+                (r for r in report.results if method_label(r) == method and r.task == task), key=trial_order
+            )
             if not rows:
                 continue
             runs = np.array(

@@ -165,3 +165,19 @@ def test_a_human_arm_pairs_through_its_side_by_side_pair_first_then_the_latest_s
     assert comparison is not None and comparison.difference.difference.mean == pytest.approx(
         (0.05 - 0.05) / 2
     )
+
+
+def test_the_report_does_not_depend_on_the_order_trials_finished_in(tmp_path):
+    results = synthetic_bench()
+    shuffled = [results[i] for i in np.random.default_rng(5).permutation(len(results))]
+    tables = []
+    for name, order in (("a", results), ("b", shuffled)):
+        (tmp_path / name).mkdir()
+        write_reports(
+            BenchReport(
+                ("mword", "random"), ("easy", "hard"), tuple(range(10)), 8, 0.99, "random", tuple(order)
+            ),
+            tmp_path / name,
+        )
+        tables.append((tmp_path / name / "results.md").read_text())
+    assert tables[0] == tables[1]
