@@ -1,4 +1,5 @@
-"""Actions in pixels (what a policy or a human decides) and in metres (what the robot gets).
+"""Actions in pixels (what a policy or a human decides) and in metres (the `robot.protocols.Push`
+the robot gets).
 
 Both the human's two clicks and mWORD's proposal become the same `PixelAction`, and one function
 maps it through the camera geometry onto the table, so the two arms of a comparison differ only in
@@ -7,14 +8,14 @@ who chose the pixels.
 
 from __future__ import annotations
 
-from perception.errors import MwordError
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from perception.errors import MwordError
 from robot.geometry import TableGeometry, pixels_to_plane
-from robot.protocols import Frame
+from robot.protocols import Frame, Push
 
 
 class ActionError(MwordError, ValueError):
@@ -31,14 +32,20 @@ class PixelAction:
 
     @classmethod
     def from_clicks(
-        cls, first: tuple[float, float], second: tuple[float, float], distance_px: float, source: str = "human"
+        cls,
+        first: tuple[float, float],
+        second: tuple[float, float],
+        distance_px: float,
+        source: str = "human",
     ) -> PixelAction:
         """The thesis's baseline: first click = operation point, direction first → second,
         the fixed stretch distance shared with mWORD."""
         delta = np.subtract(second, first)
         length = float(np.linalg.norm(delta))
         if length < 3.0:
-            raise ActionError("the two clicks are at the same place: click the point, then a direction away from it")
+            raise ActionError(
+                "the two clicks are at the same place: click the point, then a direction away from it"
+            )
         end = np.add(first, delta / length * distance_px)
         return cls(tuple(map(float, first)), (float(end[0]), float(end[1])), source)
 
@@ -50,27 +57,13 @@ class PixelAction:
         return {"start": list(self.start), "end": list(self.end), "source": self.source}
 
 
-@dataclass(frozen=True)
-class WorldAction:
-    """The push in the robot base frame: finger-centre point, horizontal unit direction, metres."""
-
-    point: tuple[float, float, float]
-    direction: tuple[float, float]
-    distance: float
-    requested_distance: float  # what the pixels asked for; `distance` is less if the push was shortened
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"point": list(self.point), "direction": list(self.direction), "distance": self.distance,
-                "requested_distance": self.requested_distance}
-
-
 def check_on_image(action: PixelAction, width: int, height: int) -> None:
     u, v = action.start
     if not (0 <= u < width and 0 <= v < height):
         raise ActionError(f"the operation point ({u:.0f}, {v:.0f}) is off the {width}×{height} image")
 
 
-def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> WorldAction:
+def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> Push:
     """Both pixels onto the cloth-top plane; the finger centre sits one ball radius above."""
     check_on_image(action, frame.intrinsics.width, frame.intrinsics.height)
     if action.length_px < 1.0:
@@ -80,9 +73,6 @@ def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> WorldAc
     )
     delta = (end - start)[:2]
     distance = float(np.linalg.norm(delta))
-    return WorldAction(
-        point=(float(start[0]), float(start[1]), table.finger_center_z),
-        direction=(float(delta[0] / distance), float(delta[1] / distance)),
-        distance=distance,
-        requested_distance=distance,
-    )
+    if not np.isfinite(distance) or distance < 1e-6:
+        raise ActionError("the two pixels land on the same point of the table: give a direction")
+    return Push.of((float(start[0]), float(start[1]), table.finger_center_z), delta / distance, distance)

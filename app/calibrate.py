@@ -36,8 +36,15 @@ def orbit_poses(home: np.ndarray, count: int, tilt_deg: float, distance: float) 
     return poses
 
 
-def capture_views(robot, camera: Camera, folder: Path, count: int = 12, tilt_deg: float = 20.0,
-                  distance: float = 0.45, settle_s: float = 0.5) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def capture_views(
+    robot,
+    camera: Camera,
+    folder: Path,
+    count: int = 12,
+    tilt_deg: float = 20.0,
+    distance: float = 0.45,
+    settle_s: float = 0.5,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Move through the orbit, capture a frame at each pose, save images + poses.json as
     `load_views` reads them, and go back to the observation pose."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -49,7 +56,10 @@ def capture_views(robot, camera: Camera, folder: Path, count: int = 12, tilt_deg
         frame = camera.read()
         actual = robot.base_T_tool()
         name = f"view_{number:02d}.png"
-        cv2.imwrite(str(folder / name), frame.image)
+        ok, encoded = cv2.imencode(".png", frame.image)
+        if not ok:
+            raise CalibrationError(f"view {number}: the camera frame cannot be encoded as PNG")
+        encoded.tofile(folder / name)  # any path, unlike cv2.imwrite
         images.append(frame.image)
         poses.append(actual)
         index.append({"image": name, "base_T_tool": actual.tolist()})
@@ -65,16 +75,26 @@ def report(result: HandEyeResult, intrinsics: CameraIntrinsics) -> str:
         f"intrinsics: fx {intrinsics.fx:.1f} fy {intrinsics.fy:.1f} cx {intrinsics.cx:.1f} cy {intrinsics.cy:.1f}",
         f"board consistency residual: {result.residual_mm:.2f} mm rms, {result.residual_deg:.2f}° max",
         f"largest rotation between poses: {result.rotation_spread_deg:.1f}°",
-        "tool_T_cam:", np.array2string(result.tool_T_cam, precision=4, suppress_small=True),
+        "tool_T_cam:",
+        np.array2string(result.tool_T_cam, precision=4, suppress_small=True),
     ]
     lines += [f"WARNING: {warning}" for warning in result.warnings]
     return "\n".join(lines)
 
 
-def calibrate_folder(folder: Path, board: Chessboard, method: str, out: Path) -> tuple[CameraIntrinsics, HandEyeResult]:
+def calibrate_folder(
+    folder: Path, board: Chessboard, method: str, out: Path
+) -> tuple[CameraIntrinsics, HandEyeResult]:
     images, poses = load_views(folder)
     intrinsics_file = folder / "intrinsics.json"
-    intrinsics = CameraIntrinsics.from_dict(json.loads(intrinsics_file.read_text())) if intrinsics_file.is_file() else None
+    intrinsics = None
+    if intrinsics_file.is_file():
+        try:
+            intrinsics = CameraIntrinsics.from_dict(json.loads(intrinsics_file.read_text(encoding="utf-8")))
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as error:
+            raise CalibrationError(
+                f"{intrinsics_file}: not the camera intrinsics `mword calibrate` writes ({error})"
+            ) from None
     intrinsics, result = calibrate_from_views(images, poses, board, intrinsics, method)
     save_calibration(out, intrinsics, result)
     return intrinsics, result

@@ -8,21 +8,18 @@ refused, not queued), and every completed step is on disk before `execute` retur
 from __future__ import annotations
 
 from perception.errors import MwordError
-import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import numpy as np
-
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from robot.geometry import TableGeometry
-from robot.protocols import Camera, Frame, PushReport, Robot, RobotFault, TargetRefused
+from robot.protocols import Camera, Frame, Push, PushReport, Robot, RobotFault, TargetRefused
 from robot.workspace import longest_allowed_push
 
-from .actions import ActionError, PixelAction, WorldAction, to_world
+from .actions import ActionError, PixelAction, to_world
 from .policies import Policy
 from .session import SessionWriter, new_session_id, now_iso
 
@@ -184,7 +181,7 @@ class TrialEngine:
             return self.trial
 
     def _record(
-        self, observation: Observation, started: str, action: PixelAction | None, world: WorldAction | None,
+        self, observation: Observation, started: str, action: PixelAction | None, world: Push | None,
         report: PushReport | None, fault: str | None = None,
     ) -> dict[str, Any]:
         assert self.trial is not None and self._writer is not None
@@ -236,14 +233,11 @@ class TrialEngine:
             if self.trial.stop_reason:
                 raise ActionError(f"the trial has stopped ({self.trial.stop_reason}); start a new one")
             observation = self.last or self.observe()
-            world = to_world(action, observation.frame, self.table)
-            point, direction = np.array(world.point), np.array(world.direction)
-            distance = longest_allowed_push(self.robot.check_push, point, direction, world.distance,
-                                            self.config.min_push_fraction)
-            world = dataclasses.replace(world, distance=distance)
+            world = longest_allowed_push(self.robot.check_push, to_world(action, observation.frame, self.table),
+                                         self.config.min_push_fraction)
             started = now_iso()
             try:
-                report = self.robot.push(point, direction, world.distance)
+                report = self.robot.push(world)
             except RobotFault as fault:
                 self._record(self.observe(), started, action, world, None, fault=str(fault))
                 raise

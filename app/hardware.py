@@ -11,12 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from robot.calibration import CalibrationError, load_calibration
 from robot.folder_camera import FolderCamera
 from robot.geometry import TableGeometry
-from robot.protocols import Camera, DeviceUnavailable, PushReport, TargetRefused
+from robot.protocols import Camera, DeviceUnavailable, Push, PushReport, TargetRefused
 from robot.realsense import RECORDING_SUFFIXES, RealSenseCamera
 
 from .backends import Backend
@@ -30,16 +28,19 @@ class OfflineRobot:
     def home(self) -> None:
         pass
 
-    def check_push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> None:
+    def check_push(self, push: Push) -> None:
         raise TargetRefused("this console plays recorded camera data: there is no robot to move "
                             "(start it with --backend franka to act)")
 
-    def push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> PushReport:
-        self.check_push(point, direction, distance)
+    def push(self, push: Push) -> PushReport:
+        self.check_push(push)
         raise AssertionError("unreachable")
 
     def stop(self) -> None:
         pass
+
+    def estopped(self) -> bool:
+        return False
 
     def reset_stop(self) -> None:
         pass

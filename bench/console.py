@@ -34,7 +34,7 @@ from playwright.sync_api import sync_playwright
 from app.backends import Backend, sim_backend
 from app.console import Console
 from app.engine import StopRule, TrialConfig, TrialEngine
-from robot.protocols import TargetRefused
+from robot.protocols import Push, TargetRefused
 from robot.folder_camera import FolderCamera
 from robot.live import LiveCamera
 from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
@@ -82,7 +82,7 @@ def keep_pushing(backend, moving: threading.Event) -> None:
         point[2] = backend.table.finger_center_z
         angle = rng.uniform(0, 2 * np.pi)
         try:
-            backend.robot.push(point, np.array([np.cos(angle), np.sin(angle)]), 0.08)
+            backend.robot.push(Push.of(point, (np.cos(angle), np.sin(angle)), 0.08))
         except TargetRefused:
             continue
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from perception import analyze
 from robot.geometry import pixels_to_plane
-from robot.protocols import TargetRefused
+from robot.protocols import Push, TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
@@ -76,8 +76,8 @@ def main() -> None:
                                      np.array([result.operation_point, result.stretch_end]), config.table.cloth_top_z)
         delta = (end - start)[:2]
         try:
-            report = robot.push(np.array([start[0], start[1], config.table.finger_center_z]),
-                                delta / np.linalg.norm(delta), float(np.linalg.norm(delta)))
+            report = robot.push(Push.of((start[0], start[1], config.table.finger_center_z),
+                                        delta / np.linalg.norm(delta), float(np.linalg.norm(delta))))
         except TargetRefused as refusal:
             print(f"  seed {seed}: refused ({refusal})")
             continue

@@ -11,7 +11,6 @@ cam_T_target by PnP, then `cv2.calibrateHandEye` for tool_T_cam. Two checks guar
 
 from __future__ import annotations
 
-from perception.errors import MwordError
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,14 +18,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from perception.errors import MwordError
+
 from .geometry import CameraIntrinsics, invert_pose, make_pose
 
 METHODS = {
-    "tsai": cv2.CALIB_HAND_EYE_TSAI, "park": cv2.CALIB_HAND_EYE_PARK, "horaud": cv2.CALIB_HAND_EYE_HORAUD,
-    "andreff": cv2.CALIB_HAND_EYE_ANDREFF, "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS,
+    "tsai": cv2.CALIB_HAND_EYE_TSAI,
+    "park": cv2.CALIB_HAND_EYE_PARK,
+    "horaud": cv2.CALIB_HAND_EYE_HORAUD,
+    "andreff": cv2.CALIB_HAND_EYE_ANDREFF,
+    "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS,
 }
 MIN_ROTATION_SPREAD_DEG = 10.0
 MAX_CONSISTENT_MM = 10.0
+RIGID_TOLERANCE = 1e-3  # a rotation read back from JSON is orthonormal far better than this
 
 
 class CalibrationError(MwordError, ValueError):
@@ -54,8 +59,9 @@ class Chessboard:
 
 def detect_corners(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    found, corners = cv2.findChessboardCorners(grey, (board.columns, board.rows),
-                                               cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    found, corners = cv2.findChessboardCorners(
+        grey, (board.columns, board.rows), cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    )
     if not found:
         return None
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
@@ -79,10 +85,14 @@ def estimate_intrinsics(images: list[np.ndarray], board: Chessboard) -> tuple[Ca
             object_points.append(board.object_points())
             image_points.append(corners)
     if len(image_points) < 3:
-        raise CalibrationError(f"only {len(image_points)} views show the {board.columns}x{board.rows} board; need ≥ 3")
+        raise CalibrationError(
+            f"only {len(image_points)} views show the {board.columns}x{board.rows} board; need ≥ 3"
+        )
     height, width = images[0].shape[:2]
     rms, K, dist, _, _ = cv2.calibrateCamera(object_points, image_points, (width, height), None, None)
-    return CameraIntrinsics(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], tuple(float(d) for d in dist.ravel())), rms
+    return CameraIntrinsics(
+        width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], tuple(float(d) for d in dist.ravel())
+    ), rms
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float:
@@ -90,10 +100,14 @@ def rotation_angle_deg(rotation: np.ndarray) -> float:
 
 
 def rotation_spread_deg(poses: list[np.ndarray]) -> float:
-    return max(rotation_angle_deg(a[:3, :3].T @ b[:3, :3]) for i, a in enumerate(poses) for b in poses[i + 1 :])
+    return max(
+        rotation_angle_deg(a[:3, :3].T @ b[:3, :3]) for i, a in enumerate(poses) for b in poses[i + 1 :]
+    )
 
 
-def consistency(base_T_tools: list[np.ndarray], tool_T_cam: np.ndarray, cam_T_targets: list[np.ndarray]) -> tuple[float, float]:
+def consistency(
+    base_T_tools: list[np.ndarray], tool_T_cam: np.ndarray, cam_T_targets: list[np.ndarray]
+) -> tuple[float, float]:
     """Spread of the (fixed) board's pose in the base frame: (rms mm, max deg)."""
     boards = [b @ tool_T_cam @ c for b, c in zip(base_T_tools, cam_T_targets)]
     positions = np.array([board[:3, 3] for board in boards])
@@ -104,8 +118,12 @@ def consistency(base_T_tools: list[np.ndarray], tool_T_cam: np.ndarray, cam_T_ta
 
 def _solve(base_T_tools: list[np.ndarray], cam_T_targets: list[np.ndarray], method: int) -> np.ndarray:
     rotation, translation = cv2.calibrateHandEye(
-        [p[:3, :3] for p in base_T_tools], [p[:3, 3] for p in base_T_tools],
-        [p[:3, :3] for p in cam_T_targets], [p[:3, 3] for p in cam_T_targets], method=method)
+        [p[:3, :3] for p in base_T_tools],
+        [p[:3, 3] for p in base_T_tools],
+        [p[:3, :3] for p in cam_T_targets],
+        [p[:3, 3] for p in cam_T_targets],
+        method=method,
+    )
     return make_pose(rotation, translation)
 
 
@@ -120,12 +138,16 @@ class HandEyeResult:
     warnings: list[str] = field(default_factory=list)
 
 
-def solve_hand_eye(base_T_tools: list[np.ndarray], cam_T_targets: list[np.ndarray], method: str = "park") -> HandEyeResult:
+def solve_hand_eye(
+    base_T_tools: list[np.ndarray], cam_T_targets: list[np.ndarray], method: str = "park"
+) -> HandEyeResult:
     if method not in METHODS:
         raise CalibrationError(f"unknown hand-eye method {method!r}: choose one of {', '.join(METHODS)}")
     if len(base_T_tools) != len(cam_T_targets) or len(base_T_tools) < 3:
-        raise CalibrationError(f"need ≥ 3 views with a robot pose each, got {len(base_T_tools)} poses and "
-                               f"{len(cam_T_targets)} board detections")
+        raise CalibrationError(
+            f"need ≥ 3 views with a robot pose each, got {len(base_T_tools)} poses and "
+            f"{len(cam_T_targets)} board detections"
+        )
     tool_T_cam = _solve(base_T_tools, cam_T_targets, METHODS[method])
     residual_mm, residual_deg = consistency(base_T_tools, tool_T_cam, cam_T_targets)
     if residual_mm > MAX_CONSISTENT_MM:
@@ -136,39 +158,76 @@ def solve_hand_eye(base_T_tools: list[np.ndarray], cam_T_targets: list[np.ndarra
             raise CalibrationError(
                 f"the robot poses look inverted: the board moves {residual_mm:.0f} mm between views as given, "
                 f"{alt_mm:.1f} mm with the poses inverted; give base_T_tool (the flange in the base frame), "
-                "not tool_T_base")
+                "not tool_T_base"
+            )
     spread = rotation_spread_deg(base_T_tools)
     warnings = []
     if spread < MIN_ROTATION_SPREAD_DEG:
-        warnings.append(f"pose rotations are small (largest {spread:.1f}° between views): the solution is poorly "
-                        "conditioned — tilt the tool 15–30° about different axes between views")
+        warnings.append(
+            f"pose rotations are small (largest {spread:.1f}° between views): the solution is poorly "
+            "conditioned — tilt the tool 15–30° about different axes between views"
+        )
     if residual_mm > MAX_CONSISTENT_MM:
-        warnings.append(f"views disagree on where the board is by {residual_mm:.1f} mm rms: check the board "
-                        "did not move and the poses were read when the robot was still")
+        warnings.append(
+            f"views disagree on where the board is by {residual_mm:.1f} mm rms: check the board "
+            "did not move and the poses were read when the robot was still"
+        )
     return HandEyeResult(tool_T_cam, method, len(base_T_tools), residual_mm, residual_deg, spread, warnings)
 
 
 def save_calibration(path: str | Path, intrinsics: CameraIntrinsics, result: HandEyeResult) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({
-        "intrinsics": intrinsics.to_dict(), "tool_T_cam": result.tool_T_cam.tolist(), "method": result.method,
-        "views": result.views, "residual_mm": result.residual_mm, "residual_deg": result.residual_deg,
-        "rotation_spread_deg": result.rotation_spread_deg, "warnings": result.warnings,
-    }, indent=2))
+    path.write_text(
+        json.dumps(
+            {
+                "intrinsics": intrinsics.to_dict(),
+                "tool_T_cam": result.tool_T_cam.tolist(),
+                "method": result.method,
+                "views": result.views,
+                "residual_mm": result.residual_mm,
+                "residual_deg": result.residual_deg,
+                "rotation_spread_deg": result.rotation_spread_deg,
+                "warnings": result.warnings,
+            },
+            indent=2,
+        )
+    )
     return path
+
+
+def rigid_pose(value: object, what: str) -> np.ndarray:
+    """`value` as a 4×4 rigid transform (orthonormal right-handed rotation, last row 0 0 0 1), or
+    CalibrationError saying what is wrong: a scaled or sheared matrix would bend every pixel ray."""
+    try:
+        pose = np.array(value, float)
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{what} is not a 4×4 matrix of numbers") from None
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise CalibrationError(f"{what} is not a finite 4×4 matrix (shape {pose.shape})")
+    rotation = pose[:3, :3]
+    orthogonality = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
+    if (
+        orthogonality > RIGID_TOLERANCE
+        or np.linalg.det(rotation) < 0
+        or not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_TOLERANCE)
+    ):
+        raise CalibrationError(
+            f"{what} is not a rigid transform (rotation off orthonormal by {orthogonality:.3g}, "
+            f"det {np.linalg.det(rotation):.3g}, last row {pose[3].tolist()}); recalibrate"
+        )
+    return pose
 
 
 def load_calibration(path: str | Path) -> tuple[CameraIntrinsics, np.ndarray]:
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-        tool_T_cam = np.array(data["tool_T_cam"], float)
-        if tool_T_cam.shape != (4, 4):
-            raise ValueError("tool_T_cam is not 4×4")
-        return CameraIntrinsics.from_dict(data["intrinsics"]), tool_T_cam
-    except (OSError, KeyError, ValueError, TypeError) as error:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        intrinsics = CameraIntrinsics.from_dict(data["intrinsics"])
+        raw_tool_T_cam = data["tool_T_cam"]
+    except (OSError, UnicodeDecodeError, KeyError, ValueError, TypeError) as error:
         raise CalibrationError(f"{path}: not a calibration file from `mword calibrate` ({error})") from None
+    return intrinsics, rigid_pose(raw_tool_T_cam, f"{path}: tool_T_cam")
 
 
 def load_views(folder: str | Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -177,18 +236,42 @@ def load_views(folder: str | Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
     index = folder / "poses.json"
     if not index.is_file():
         raise CalibrationError(f"{folder}: no poses.json (a list of {{'image', 'base_T_tool'}} entries)")
+    try:
+        entries = json.loads(index.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise CalibrationError(f"{index}: not readable JSON ({error})") from None
+    if not isinstance(entries, list):
+        raise CalibrationError(f"{index}: must be a list of {{'image', 'base_T_tool'}} entries")
     images, poses = [], []
-    for number, entry in enumerate(json.loads(index.read_text())):
-        image = cv2.imread(str(folder / entry["image"]))
+    for number, entry in enumerate(entries):
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("image"), str)
+            or "base_T_tool" not in entry
+        ):
+            raise CalibrationError(
+                f"{index}: view {number} needs an 'image' file name and a 'base_T_tool' 4×4"
+            )
+        image_path = folder / entry["image"]
+        image = (
+            cv2.imdecode(np.fromfile(image_path, np.uint8), cv2.IMREAD_COLOR)
+            if image_path.is_file()
+            else None
+        )
         if image is None:
             raise CalibrationError(f"{index}: view {number} image {entry['image']} is missing or unreadable")
         images.append(image)
-        poses.append(np.array(entry["base_T_tool"], float))
+        poses.append(rigid_pose(entry["base_T_tool"], f"{index}: view {number} base_T_tool"))
     return images, poses
 
 
-def calibrate_from_views(images: list[np.ndarray], base_T_tools: list[np.ndarray], board: Chessboard,
-                         intrinsics: CameraIntrinsics | None, method: str = "park") -> tuple[CameraIntrinsics, HandEyeResult]:
+def calibrate_from_views(
+    images: list[np.ndarray],
+    base_T_tools: list[np.ndarray],
+    board: Chessboard,
+    intrinsics: CameraIntrinsics | None,
+    method: str = "park",
+) -> tuple[CameraIntrinsics, HandEyeResult]:
     if intrinsics is None:
         intrinsics, _ = estimate_intrinsics(images, board)
     used_poses, targets, missed = [], [], []

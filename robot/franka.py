@@ -1,13 +1,23 @@
 """The Franka Emika Panda as a `Robot`, through panda-py.
 
-One push: check every waypoint (workspace box, then IK with the tool pointing down at a yaw that
-reaches them all), move above the start (`move_to_pose`, at that yaw), then press–drag–lift
-under a Cartesian impedance controller that follows a planned `motion.CartesianTrajectory` whose
-contact segment runs `press_depth` below the cloth (the z stiffness × depth is the press force),
-and return to the observation pose. Every `move_to_*` that returns False is followed by
-`raise_error()`, control-loop errors surface from `ctx.ok()`, and both become `RobotFault`;
-`recover()` runs libfranka's automatic error recovery.
-The e-stop stops the controller and libfranka's running motion at once.
+One push: the shared `PushGuard` checks every commanded finger pose (workspace box, table plane,
+IK with the tool pointing down at a yaw that reaches them all); the arm moves above the start
+(`move_to_pose`, at that yaw), then press–drag–lift runs under a Cartesian impedance controller
+streamed from a planned `motion.CartesianTrajectory` whose contact segment runs `press_depth`
+below the cloth (the z stiffness × depth is the press force), and returns to the observation pose.
+
+panda-py's semantics this relies on (src/panda.cpp, 1.x):
+- A `PandaContext`'s clock starts in `__enter__`: used without `with`, `ctx.time` counts from the
+  clock's epoch and, with `max_runtime > 0`, the first `ok()` is False — the drag never runs. So
+  the loop is `with panda.create_context(...) as ctx: while ctx.ok(): ...`.
+- `ok()` first re-raises the control thread's pending libfranka error (as RuntimeError);
+  `raise_error()` does the same and returns normally when there is none. Either consumes it.
+- `move_to_pose` / `move_to_joint_position` return False on failure — after a libfranka error
+  (then `raise_error()` raises it) or when the arm settled outside the success threshold (no error).
+- libfranka's `Robot.stop()` preempts a running control loop; the loop's error is then pending.
+The e-stop sets a flag the control loop reads every tick and calls `Robot.stop()`; a motion the
+e-stop ended is reported as stopped (with where the finger is), never as a fault, and its pending
+error is consumed so it cannot fail the next push.
 
 Frames: positions are the finger-ball centre in the base frame; the flange sits `finger_length`
 above it (tool pointing down: quaternion xyzw [1, 0, 0, 0] at yaw 0 — panda-py is scalar-last).
@@ -15,7 +25,7 @@ above it (tool pointing down: quaternion xyzw [1, 0, 0, 0] at yaw 0 — panda-py
 
 from __future__ import annotations
 
-import json
+import functools
 import threading
 import time
 from collections.abc import Callable
@@ -25,9 +35,14 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import quaternion_xyzw
-from .protocols import DeviceUnavailable, PushReport, RobotFault, TargetRefused
-from .workspace import PandaReach, Workspace, push_waypoints
+from perception.errors import ConfigError
+
+from .geometry import TableGeometry, quaternion_xyzw
+from .protocols import DeviceUnavailable, Push, PushReport, RobotFault, TargetRefused
+from .workspace import MAX_PRESS_DEPTH, PandaReach, PushGuard, Workspace
+
+SETTLE_S = 0.5  # the control loop runs this long past the trajectory so the impedance settles
+CONTACT_TOLERANCE = 1e-4  # m: a streamed target this close to the pressed height is in contact
 
 
 def _default_home() -> tuple[float, ...]:
@@ -36,9 +51,32 @@ def _default_home() -> tuple[float, ...]:
     return tuple(float(q) for q in constants.JOINT_POSITION_START)
 
 
+def _check_range(
+    name: str,
+    values: float | tuple[float, ...],
+    low: float,
+    high: float,
+    unit: str,
+    low_open: bool = False,
+    count: int | None = None,
+) -> None:
+    """ConfigError naming the key and its allowed range if any value is outside it."""
+    items = values if isinstance(values, tuple) else (values,)
+    if count is not None and len(items) != count:
+        raise ConfigError(f"Franka config: {name} needs {count} values, got {len(items)}")
+    for value in items:
+        below = value <= low if low_open else value < low
+        if not np.isfinite(value) or below or value > high:
+            bracket, suffix = "(" if low_open else "[", f" {unit}" if unit else ""
+            raise ConfigError(
+                f"Franka config: {name} {value:g}{suffix} is outside {bracket}{low:g}, {high:g}]{suffix}"
+            )
+
+
 @dataclass(frozen=True)
 class FrankaConfig:
-    """Everything lab-specific about the arm; loaded from a JSON file (`FrankaConfig.load`)."""
+    """Everything lab-specific about the arm; loaded from a JSON file (`FrankaConfig.load`).
+    Every value is range-checked on construction, so a bad file is one line naming the key."""
 
     hostname: str = "172.16.0.2"
     workspace_lower: tuple[float, float, float] = (0.25, -0.35, 0.0)
@@ -58,10 +96,49 @@ class FrankaConfig:
     control_frequency: float = 1000.0
     torque_thresholds: tuple[float, ...] = (40.0, 40.0, 36.0, 36.0, 32.0, 28.0, 24.0)
     force_thresholds: tuple[float, ...] = (30.0, 30.0, 30.0, 25.0, 25.0, 25.0)
+    connect_timeout_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        from panda_py import constants
+
+        if not self.hostname.strip():
+            raise ConfigError("Franka config: hostname is empty; give the control unit's address")
+        Workspace(self.workspace_lower, self.workspace_upper)  # raises ConfigError for a bad box
+        _check_range("finger_length", self.finger_length, 0.02, 0.40, "m")
+        _check_range("finger_radius", self.finger_radius, 0.002, 0.05, "m")
+        _check_range("table_z", self.table_z, -0.30, 0.50, "m")
+        _check_range("cloth_thickness", self.cloth_thickness, 0.0, 0.02, "m")
+        _check_range("lift", self.lift, 0.01, 0.20, "m")
+        _check_range("move_speed_factor", self.move_speed_factor, 0.0, 0.5, "", low_open=True)
+        _check_range("drag_speed_factor", self.drag_speed_factor, 0.0, 0.2, "", low_open=True)
+        _check_range("press_depth", self.press_depth, 0.0, MAX_PRESS_DEPTH, "m")
+        _check_range("stiffness_xy", self.stiffness_xy, 0.0, 3000.0, "N/m", low_open=True)
+        _check_range("stiffness_z", self.stiffness_z, 0.0, 3000.0, "N/m", low_open=True)
+        _check_range("stiffness_rotation", self.stiffness_rotation, 0.0, 300.0, "Nm/rad", low_open=True)
+        _check_range("control_frequency", self.control_frequency, 100.0, 1000.0, "Hz")
+        _check_range("torque_thresholds", self.torque_thresholds, 0.0, 100.0, "Nm", low_open=True, count=7)
+        _check_range("force_thresholds", self.force_thresholds, 0.0, 100.0, "N", low_open=True, count=6)
+        _check_range("connect_timeout_s", self.connect_timeout_s, 0.0, 60.0, "s", low_open=True)
+        if len(self.home_joints) != 7:
+            raise ConfigError(f"Franka config: home_joints needs 7 joint angles, got {len(self.home_joints)}")
+        for number, (q, low, high) in enumerate(
+            zip(self.home_joints, constants.JOINT_LIMITS_LOWER, constants.JOINT_LIMITS_UPPER), start=1
+        ):
+            _check_range(f"home_joints joint {number}", q, float(low), float(high), "rad")
+        press_force = self.stiffness_z * self.press_depth
+        if press_force >= self.force_thresholds[2]:
+            raise ConfigError(
+                f"Franka config: the press (stiffness_z × press_depth = {press_force:g} N) reaches the z force "
+                f"threshold ({self.force_thresholds[2]:g} N): every push would trigger a reflex; press less"
+            )
 
     @property
     def workspace(self) -> Workspace:
         return Workspace(self.workspace_lower, self.workspace_upper)
+
+    @property
+    def table(self) -> TableGeometry:
+        return TableGeometry(self.table_z, self.cloth_thickness, self.finger_radius)
 
     @property
     def impedance(self) -> np.ndarray:
@@ -70,43 +147,95 @@ class FrankaConfig:
 
     @classmethod
     def load(cls, path: str | Path) -> FrankaConfig:
+        import json
+
+        from perception.strict import convert
+
         path = Path(path)
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as error:
-            raise ValueError(f"{path}: cannot read the Franka config ({error})") from None
-        known = set(cls.__dataclass_fields__)
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"{path}: unknown Franka config keys {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ConfigError(f"{path}: cannot read the Franka config ({error})") from None
+        return convert(data, cls, source=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-@dataclass
-class PushPlan:
-    """What a push will send: the approach pose and the impedance-controlled path (flange)."""
+def connect_panda(hostname: str, timeout_s: float, progress: Callable[[str], None]) -> Any:
+    """`panda_py.Panda(hostname)`, given up after `timeout_s`: libfranka waits ~60 s in silence
+    for an unroutable address or a host that accepts TCP but never answers. The attempt runs in a
+    daemon thread (panda-py releases the GIL while connecting); one given up on ends by itself
+    when libfranka times out, and a connection it makes then is dropped."""
+    try:
+        import panda_py
+    except ImportError as error:
+        raise DeviceUnavailable(f"panda-py cannot load ({error}); install panda-python") from error
+    progress(f"connecting to the Franka at {hostname} (waiting up to {timeout_s:g} s)…")
+    outcome: dict[str, Any] = {}
 
-    waypoints: np.ndarray  # finger-centre: above start, start, end, above end
+    def attempt() -> None:
+        try:
+            outcome["panda"] = panda_py.Panda(hostname)
+        except RuntimeError as error:
+            outcome["error"] = error
+
+    thread = threading.Thread(target=attempt, name=f"franka-connect-{hostname}", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        raise DeviceUnavailable(
+            f"no Franka reachable at {hostname}: libfranka got no answer within {timeout_s:g} s; check the network "
+            "cable and address, that FCI is enabled in Desk and the brakes are open, or run without --backend franka"
+        )
+    if "error" in outcome:
+        raise outcome["error"]
+    progress(f"connected to the Franka at {hostname}")
+    return outcome["panda"]
+
+
+@dataclass(frozen=True)
+class PushPlan:
+    """What a push will command: finger-centre targets, the flange path, the joint solutions."""
+
+    push: Push
+    targets: np.ndarray  # finger centre: above start, pressed start, pressed end, above end
     joint_solutions: list[np.ndarray]
     orientation_xyzw: np.ndarray  # tool down at the yaw the reach check found
-    approach_flange: np.ndarray
-    contact_path: list[np.ndarray]  # flange positions: above start, pressed start, pressed end, above end
+    flange_path: np.ndarray  # the targets with the flange `finger_length` above each
+
+    @property
+    def approach_flange(self) -> np.ndarray:
+        return self.flange_path[0]
+
+    @property
+    def q_nullspace(self) -> np.ndarray:
+        """The impedance controller's nullspace target: the configuration at the contact start."""
+        return self.joint_solutions[1]
 
 
 class FrankaRobot:
-    def __init__(self, config: FrankaConfig, panda_factory: Callable[[str], Any] | None = None) -> None:
+    def __init__(
+        self,
+        config: FrankaConfig,
+        panda_factory: Callable[[str], Any] | None = None,
+        progress: Callable[[str], None] | None = None,
+        impedance_controller: Callable[..., Any] | None = None,
+    ) -> None:
+        """`panda_factory(hostname)` gives the `panda_py.Panda` (default: `connect_panda`, which
+        says what it is doing through `progress`); `impedance_controller(impedance=...)` makes the
+        drag's controller (default `panda_py.controllers.CartesianImpedance`)."""
         self.config = config
+        self._impedance_controller = impedance_controller
         self.reach = PandaReach(finger_length=config.finger_length, q_reference=np.array(config.home_joints))
+        self.guard = PushGuard(config.workspace, config.table, self.reach, config.lift, config.press_depth)
         self._stop = threading.Event()
         self._busy = threading.Lock()
         self._state = "connecting"
         if panda_factory is None:
-            import panda_py
-
-            panda_factory = panda_py.Panda
+            panda_factory = functools.partial(
+                connect_panda, timeout_s=config.connect_timeout_s, progress=progress or (lambda line: None)
+            )
         try:
             self.panda = panda_factory(config.hostname)
         except RuntimeError as error:
@@ -116,25 +245,24 @@ class FrankaRobot:
             ) from error
         robot = self.panda.get_robot()
         robot.set_collision_behavior(
-            list(config.torque_thresholds), list(config.torque_thresholds),
-            list(config.force_thresholds), list(config.force_thresholds),
+            list(config.torque_thresholds),
+            list(config.torque_thresholds),
+            list(config.force_thresholds),
+            list(config.force_thresholds),
         )
         self._state = "idle"
 
     # --- planning (no motion) --------------------------------------------------------------
-    def plan_push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> PushPlan:
+    def plan_push(self, push: Push) -> PushPlan:
         if self._stop.is_set():
             raise TargetRefused("the e-stop is engaged: release it before sending a push")
-        waypoints = push_waypoints(point, direction, distance, self.config.lift)
-        self.config.workspace.check(waypoints, "push waypoint")
-        reach = self.reach.check(waypoints, "push waypoint")
-        up = np.array([0.0, 0.0, self.config.finger_length])
-        press = np.array([0.0, 0.0, self.config.press_depth])
-        contact = [waypoints[0] + up, waypoints[1] + up - press, waypoints[2] + up - press, waypoints[3] + up]
-        return PushPlan(waypoints, reach.joint_solutions, quaternion_xyzw(reach.rotation), waypoints[0] + up, contact)
+        reach = self.guard.check(push)
+        targets = self.guard.targets(push)
+        flange_path = targets + [0.0, 0.0, self.config.finger_length]
+        return PushPlan(push, targets, reach.joint_solutions, quaternion_xyzw(reach.rotation), flange_path)
 
-    def check_push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> None:
-        self.plan_push(point, direction, distance)
+    def check_push(self, push: Push) -> None:
+        self.plan_push(push)
 
     # --- motion ----------------------------------------------------------------------------
     def _fault(self, what: str) -> RobotFault:
@@ -142,60 +270,125 @@ class FrankaRobot:
             self.panda.raise_error()
         except RuntimeError as error:
             self._state = f"fault: {error}"
-            return RobotFault(f"{what} failed: {error}; press 'Recover' (automatic error recovery) to continue")
-        self._state = f"fault: {what} failed"
-        return RobotFault(f"{what} failed without an error from libfranka; check the robot, then recover")
+            return RobotFault(
+                f"{what} failed: {error}; press 'Recover' (automatic error recovery) to continue"
+            )
+        self._state = f"fault: {what} did not finish"
+        return RobotFault(
+            f"{what} did not reach its goal and libfranka reported no error (panda-py stops short when the arm "
+            "is blocked or settles outside its success threshold); check the robot and the path, then recover"
+        )
+
+    def _discard_error(self) -> None:
+        """Consume the error an e-stop left pending, so it cannot fail the next motion."""
+        try:
+            self.panda.raise_error()
+        except RuntimeError:
+            pass
+
+    def _moved(self, what: str, finished: bool) -> bool:
+        """True if a motion finished, False if the e-stop ended it; RobotFault otherwise."""
+        if finished:
+            return True
+        if self._stop.is_set():
+            self._discard_error()
+            return False
+        raise self._fault(what)
+
+    def _go_home(self) -> bool:
+        return self._moved(
+            "moving to the observation pose",
+            self.panda.move_to_joint_position(
+                [np.array(self.config.home_joints)], speed_factor=self.config.move_speed_factor
+            ),
+        )
 
     def home(self) -> None:
-        if not self.panda.move_to_joint_position([np.array(self.config.home_joints)],
-                                                 speed_factor=self.config.move_speed_factor):
-            raise self._fault("moving to the observation pose")
+        if self._stop.is_set():
+            raise TargetRefused("the e-stop is engaged: release it before moving the robot")
+        self._go_home()
 
-    def push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> PushReport:
+    def finger_position(self) -> tuple[float, float, float]:
+        """Where the finger-ball centre is now (from the robot state)."""
+        pose = np.asarray(self.panda.get_pose(), float)
+        return tuple(float(v) for v in pose[:3, 3] + pose[:3, 2] * self.config.finger_length)
+
+    def _drag(self, plan: PushPlan) -> tuple[float, float, float] | None:
+        """Stream the press–drag–lift to the impedance controller until done or e-stopped.
+        Returns where the finger was at the last tick in contact (None if it never got there)."""
         from panda_py import controllers, motion
 
-        plan = self.plan_push(point, direction, distance)
+        trajectory = motion.CartesianTrajectory(
+            list(plan.flange_path),
+            [plan.orientation_xyzw] * len(plan.flange_path),
+            speed_factor=self.config.drag_speed_factor,
+        )
+        duration = trajectory.get_duration()
+        contact_z = plan.flange_path[1][2] + CONTACT_TOLERANCE
+        controller = (self._impedance_controller or controllers.CartesianImpedance)(
+            impedance=self.config.impedance
+        )
+        contact_end = None
+        self.panda.start_controller(controller)
+        try:
+            with self.panda.create_context(
+                frequency=self.config.control_frequency, max_runtime=duration + SETTLE_S
+            ) as ctx:
+                while ctx.ok() and not self._stop.is_set():
+                    t = min(ctx.time, duration)
+                    position = trajectory.get_position(t)
+                    controller.set_control(position, trajectory.get_orientation(t), plan.q_nullspace)
+                    if position[2] <= contact_z:
+                        contact_end = self.finger_position()
+        except RuntimeError as error:
+            if not self._stop.is_set():
+                self._state = f"fault: {error}"
+                raise RobotFault(f"the control loop stopped: {error}; press 'Recover' to continue") from error
+        finally:
+            self.panda.stop_controller()
+        return contact_end
+
+    def push(self, push: Push) -> PushReport:
+        plan = self.plan_push(push)
         if not self._busy.acquire(blocking=False):
             raise TargetRefused("the robot is already moving: wait for the current push to finish")
         started = time.perf_counter()
-        path: list[tuple[float, float, float]] = []
         try:
             self._state = "moving"
-            if not self.panda.move_to_pose([plan.approach_flange], [plan.orientation_xyzw],
-                                           speed_factor=self.config.move_speed_factor):
-                raise self._fault("moving above the operation point")
-            trajectory = motion.CartesianTrajectory(
-                plan.contact_path, [plan.orientation_xyzw] * len(plan.contact_path),
-                speed_factor=self.config.drag_speed_factor)
-            controller = controllers.CartesianImpedance(impedance=self.config.impedance)
-            self.panda.start_controller(controller)
-            try:
-                context = self.panda.create_context(frequency=self.config.control_frequency,
-                                                    max_runtime=trajectory.get_duration() + 0.5)
-                while context.ok():
-                    if self._stop.is_set():
-                        break
-                    t = min(context.time, trajectory.get_duration())
-                    controller.set_control(trajectory.get_position(t), trajectory.get_orientation(t))
-                    if context.num_ticks % 50 == 0:
-                        flange = np.asarray(self.panda.get_position(), float)
-                        path.append(tuple(float(x) for x in flange - [0.0, 0.0, self.config.finger_length]))
-            except RuntimeError as error:
-                self._state = f"fault: {error}"
-                raise RobotFault(f"the control loop stopped: {error}; press 'Recover' to continue") from error
-            finally:
-                self.panda.stop_controller()
-            stopped = self._stop.is_set()
-            if not stopped:
-                self.home()
-            self._state = "stopped (e-stop)" if stopped else "idle"
-            return PushReport(
-                start=tuple(float(x) for x in plan.waypoints[1]), end=tuple(float(x) for x in plan.waypoints[2]),
-                finger_path=path, duration_s=time.perf_counter() - started,
-                message="stopped by the e-stop" if stopped else "pushed",
+            contact_end = None
+            approached = self._moved(
+                "moving above the operation point",
+                self.panda.move_to_pose(
+                    [plan.approach_flange],
+                    [plan.orientation_xyzw],
+                    speed_factor=self.config.move_speed_factor,
+                ),
             )
+            if approached and not self._stop.is_set():
+                contact_end = self._drag(plan)
+            if self._stop.is_set():
+                self._discard_error()
+                message = "stopped by the e-stop" + (
+                    "" if contact_end else " before the finger touched the cloth"
+                )
+                return self._report(plan, self.finger_position(), True, message, started)
+            homed = self._go_home()
+            message = "pushed" if homed else "pushed; the e-stop stopped the return to the observation pose"
+            return self._report(plan, contact_end or self.finger_position(), not homed, message, started)
         finally:
             self._busy.release()
+
+    def _report(
+        self, plan: PushPlan, end: tuple[float, float, float], stopped: bool, message: str, started: float
+    ) -> PushReport:
+        self._state = "stopped (e-stop)" if stopped else "idle"
+        return PushReport(
+            start=plan.push.point,
+            end=end,
+            stopped=stopped,
+            duration_s=time.perf_counter() - started,
+            message=message,
+        )
 
     def stop(self) -> None:
         """E-stop: the control loop exits at its next tick and libfranka stops any motion now."""
@@ -206,8 +399,12 @@ class FrankaRobot:
         except RuntimeError:
             pass  # nothing was moving
 
+    def estopped(self) -> bool:
+        return self._stop.is_set()
+
     def reset_stop(self) -> None:
         self._stop.clear()
+        self._discard_error()
         self.recover()
 
     def recover(self) -> None:
@@ -215,20 +412,32 @@ class FrankaRobot:
             self.panda.recover()
         except RuntimeError as error:
             self._state = f"fault: {error}"
-            raise RobotFault(f"automatic error recovery failed: {error}; use Desk to unlock the robot") from error
+            raise RobotFault(
+                f"automatic error recovery failed: {error}; use Desk to unlock the robot"
+            ) from error
         self._state = "idle"
 
     def move_to_flange(self, base_T_flange: np.ndarray) -> None:
-        """Move the flange to a pose (calibration views); refused if no in-limit IK solution."""
-        import panda_py
-
-        solutions = panda_py.ik_full(base_T_flange, np.array(self.config.home_joints), self.config.home_joints[6])
-        if not any(np.all(np.isfinite(q)) for q in solutions):
-            p = base_T_flange[:3, 3]
-            raise TargetRefused(f"flange pose at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is out of the Panda's reach")
-        if not self.panda.move_to_pose([base_T_flange[:3, 3]], [quaternion_xyzw(base_T_flange[:3, :3])],
-                                       speed_factor=self.config.move_speed_factor):
-            raise self._fault("moving to a calibration view")
+        """Move the flange to a pose of any orientation (calibration views); refused unless the
+        finger stays in the workspace and an in-limit IK solution exists (`PandaReach.solve_flange`)."""
+        if self._stop.is_set():
+            raise TargetRefused("the e-stop is engaged: release it before moving the robot")
+        pose = np.asarray(base_T_flange, float)
+        p = pose[:3, 3]
+        self.config.workspace.check(
+            p + pose[:3, 2] * self.config.finger_length, "the finger at a calibration view"
+        )
+        if self.reach.solve_flange(pose) is None:
+            raise TargetRefused(
+                f"flange pose at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is out of the Panda's reach "
+                "within its joint limits"
+            )
+        self._moved(
+            "moving to a calibration view",
+            self.panda.move_to_pose(
+                [p], [quaternion_xyzw(pose[:3, :3])], speed_factor=self.config.move_speed_factor
+            ),
+        )
 
     def base_T_tool(self) -> np.ndarray:
         """The flange pose now (4×4), for the eye-in-hand camera chain."""

@@ -1,4 +1,5 @@
-"""Every target is checked here before anything moves: a workspace box, then Panda reachability.
+"""Every target is checked here before anything moves: a workspace box, the table plane, then
+Panda reachability — one `PushGuard` that the sim and the Franka backends share.
 
 Reachability uses panda-py's analytical IK offline (no robot needed): `ik()` can return NaN for
 reachable low poses, so among `ik_full`'s four solutions the finite, in-limit one nearest the
@@ -15,11 +16,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import make_pose
-from .protocols import TargetRefused
+from perception.errors import ConfigError
+
+from .geometry import TableGeometry, make_pose
+from .protocols import Push, TargetRefused
 
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
 JOINT_MARGIN = 0.02  # rad kept from every joint limit
+# How far the finger ball may ever be commanded into the cloth top (an impedance press pushes the
+# target below the surface; the spring's stretch times the z stiffness is the press force).
+MAX_PRESS_DEPTH = 0.02
+MAX_WORKSPACE_EXTENT = 1.0  # m from the base on any axis; the Panda reaches 0.855 m
 TOOL_YAWS = tuple(np.pi / 4 * k for k in (0, 1, -1, 2, -2, 3, -3, 4))  # tried in this order
 
 
@@ -36,9 +43,31 @@ class Workspace:
     lower: tuple[float, float, float] = (0.25, -0.35, 0.0)
     upper: tuple[float, float, float] = (0.80, 0.35, 0.45)
 
+    def __post_init__(self) -> None:
+        lower, upper = np.asarray(self.lower, float), np.asarray(self.upper, float)
+        if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite([lower, upper])):
+            raise ConfigError(
+                f"the workspace box needs three finite lower and upper bounds (m), got "
+                f"{self.lower} and {self.upper}"
+            )
+        if not np.all(lower < upper):
+            raise ConfigError(
+                f"the workspace box is empty: lower {self.lower} must be below upper {self.upper} "
+                "on every axis"
+            )
+        if np.any(np.abs(np.concatenate([lower, upper])) > MAX_WORKSPACE_EXTENT):
+            raise ConfigError(
+                f"the workspace box {self.lower}–{self.upper} reaches beyond "
+                f"±{MAX_WORKSPACE_EXTENT} m of the base, farther than the Panda reaches"
+            )
+
     def check(self, points: np.ndarray, what: str) -> None:
         for point in np.atleast_2d(points):
-            outside = [axis for axis, (v, lo, hi) in enumerate(zip(point, self.lower, self.upper)) if not lo <= v <= hi]
+            outside = [
+                axis
+                for axis, (v, lo, hi) in enumerate(zip(point, self.lower, self.upper))
+                if not lo <= v <= hi
+            ]
             if outside:
                 axes = ", ".join("xyz"[a] for a in outside)
                 raise TargetRefused(
@@ -76,19 +105,26 @@ class PandaReach:
     def flange_pose(self, finger_center: np.ndarray, yaw: float = 0.0) -> np.ndarray:
         return make_pose(tool_down(yaw), np.asarray(finger_center, float) + [0.0, 0.0, self.finger_length])
 
-    def solve(self, finger_center: np.ndarray, q_near: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray | None:
-        """Joint solution nearest `q_near` (default: the reference pose), or None if unreachable."""
+    def solve_flange(self, base_T_flange: np.ndarray, q_near: np.ndarray | None = None) -> np.ndarray | None:
+        """The in-limit joint solution for a flange pose of any orientation nearest `q_near`
+        (default: the reference pose), or None if there is none."""
         import panda_py
         from panda_py import constants
 
         q_near = self.q_reference if q_near is None else np.asarray(q_near, float)
-        solutions = panda_py.ik_full(self.flange_pose(finger_center, yaw), q_near, float(q_near[6]))
+        solutions = panda_py.ik_full(np.asarray(base_T_flange, float), q_near, float(q_near[6]))
         lower = np.asarray(constants.JOINT_LIMITS_LOWER) + JOINT_MARGIN
         upper = np.asarray(constants.JOINT_LIMITS_UPPER) - JOINT_MARGIN
         valid = [q for q in solutions if np.all(np.isfinite(q)) and np.all(q >= lower) and np.all(q <= upper)]
         if not valid:
             return None
         return min(valid, key=lambda q: float(np.linalg.norm(q - q_near)))
+
+    def solve(
+        self, finger_center: np.ndarray, q_near: np.ndarray | None = None, yaw: float = 0.0
+    ) -> np.ndarray | None:
+        """Joint solution with the tool down at `yaw` nearest `q_near`, or None if unreachable."""
+        return self.solve_flange(self.flange_pose(finger_center, yaw), q_near)
 
     def _chain(self, points: np.ndarray, yaw: float) -> list[np.ndarray] | None:
         """Solutions for each point in turn, each seeded from the last, so they lie on one branch."""
@@ -116,46 +152,73 @@ class PandaReach:
         raise TargetRefused(f"no single tool yaw reaches all {len(points)} {what}s; make the motion shorter")
 
 
-def push_waypoints(point: np.ndarray, direction: np.ndarray, distance: float, lift: float) -> np.ndarray:
-    """Finger-centre waypoints of a push: above start, on start, on end, above end."""
-    point = np.asarray(point, float)
-    horizontal = np.array([direction[0], direction[1], 0.0], float)
-    norm = np.linalg.norm(horizontal)
-    if norm < 1e-9:
-        raise TargetRefused("the push direction is zero: give a direction with a horizontal component")
-    if not np.isfinite(distance) or distance <= 0:
-        raise TargetRefused(f"the push distance must be a positive number of metres, got {distance}")
-    end = point + horizontal / norm * distance
-    up = np.array([0.0, 0.0, lift])
-    return np.array([point + up, point, end, end + up])
+@dataclass(frozen=True)
+class PushGuard:
+    """The one check every push passes before it moves, on every backend: each finger-centre pose
+    the robot will be commanded to — above the start, the pressed contact path (`press_depth`
+    below resting on the cloth), above the end — inside the workspace box, never more than
+    `MAX_PRESS_DEPTH` into the cloth top, and reachable by the Panda at one tool yaw.
+
+    The motions between these poses are straight lines (panda-py's time-optimal Cartesian
+    trajectories through them) and the box and the half-space above the floor are convex, so
+    every pose in between passes too.
+    """
+
+    workspace: Workspace
+    table: TableGeometry
+    reach: PandaReach
+    lift: float
+    press_depth: float = 0.0
+
+    def targets(self, push: Push) -> np.ndarray:
+        """Finger-centre targets (4, 3): above start, pressed start, pressed end, above end."""
+        targets = push.waypoints(self.lift)
+        targets[1:3, 2] -= self.press_depth
+        return targets
+
+    @property
+    def floor_z(self) -> float:
+        """The lowest finger-centre height ever commanded."""
+        return self.table.finger_center_z - MAX_PRESS_DEPTH
+
+    def check(self, push: Push) -> ReachPlan:
+        targets = self.targets(push)
+        for target in targets:
+            if target[2] < self.floor_z - 1e-9:
+                raise TargetRefused(
+                    f"push target at ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m is below the table: "
+                    f"the finger centre may go down to z = {self.floor_z:.3f} m (resting on the cloth at "
+                    f"{self.table.finger_center_z:.3f} m, pressed at most {MAX_PRESS_DEPTH} m)"
+                )
+        self.workspace.check(targets, "push target")
+        return self.reach.check(targets, "push target")
 
 
 def longest_allowed_push(
-    check: Callable[[np.ndarray, np.ndarray, float], None], point: np.ndarray, direction: np.ndarray,
-    distance: float, min_fraction: float = 0.5, resolution: float = 0.002,
-) -> float:
-    """`distance` if `check` allows the push, else the longest one it allows (to `resolution` m)
-    if that is at least `min_fraction` of it; otherwise the first refusal is raised.
+    check: Callable[[Push], object], push: Push, min_fraction: float = 0.5, resolution: float = 0.002
+) -> Push:
+    """`push` if `check` allows it, else the same push shortened to the longest length it allows
+    (to `resolution` m) if that is at least `min_fraction` of it; otherwise the first refusal is raised.
 
     mWORD pushes outward from wrinkles near the cloth's edge, and a fixed stretch from there
     often ends beyond the Panda's reach; a shorter push still stretches the wrinkle, where a
-    refusal would end the trial. Every distance returned has itself passed `check`.
+    refusal would end the trial. Every push returned has itself passed `check`.
     """
     try:
-        check(point, direction, distance)
-        return distance
+        check(push)
+        return push
     except TargetRefused as refusal:
         first_refusal = refusal
-    low, high = distance * min_fraction, distance
+    low, high = push.distance * min_fraction, push.distance
     try:
-        check(point, direction, low)
+        check(push.shortened(low))
     except TargetRefused:
         raise first_refusal from None
     while high - low > resolution:
         middle = (low + high) / 2
         try:
-            check(point, direction, middle)
+            check(push.shortened(middle))
             low = middle
         except TargetRefused:
             high = middle
-    return low
+    return push.shortened(low)

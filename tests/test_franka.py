@@ -1,125 +1,117 @@
-"""The Franka backend: planning with the real panda-py kinematics, and the command sequence it
-sends checked against a recording stand-in for the `panda_py.Panda` object (the only stand-in)."""
+"""The Franka backend on a faithful stand-in for `panda_py.Panda` (tests/fakes.py) with the real
+panda-py kinematics, trajectories and controller objects: the drag really streams, the e-stop
+ends it at the next tick, faults and refusals are clear, configs are range-checked."""
 
 import json
+import shutil
+import socket
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 import panda_py
 import pytest
 from panda_py import controllers
 
+from app.actions import PixelAction
+from app.engine import StopRule, TrialConfig, TrialEngine
+from app.session import load_session
+from perception.errors import ConfigError
+from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
-from robot.workspace import tool_down
-from robot.protocols import DeviceUnavailable, RobotFault, TargetRefused
+from robot.geometry import make_pose, project_points
+from robot.protocols import DeviceUnavailable, Push, RobotFault, TargetRefused
+from robot.workspace import MAX_PRESS_DEPTH
 
+from .fakes import FakeContext, FakePanda
 
-class RecordingRobot:
-    def __init__(self, log):
-        self.log = log
-
-    def set_collision_behavior(self, *thresholds):
-        self.log.append(("set_collision_behavior", thresholds))
-
-    def stop(self):
-        self.log.append(("robot.stop",))
-
-
-class RecordingContext:
-    def __init__(self, log, frequency, max_runtime, fail_after=None):
-        self.log, self.frequency, self.max_runtime, self.fail_after = log, frequency, max_runtime, fail_after
-        self.num_ticks, self.time = 0, 0.0
-
-    def ok(self):
-        if self.fail_after is not None and self.num_ticks >= self.fail_after:
-            raise RuntimeError("libfranka: Move command aborted: motion aborted by reflex! [cartesian_reflex]")
-        self.num_ticks += 1
-        self.time = self.num_ticks / self.frequency
-        return self.time <= self.max_runtime
-
-
-class RecordingPanda:
-    """Stands in for panda_py.Panda only: records every call, answers like a healthy robot."""
-
-    def __init__(self, hostname, move_ok=True, fail_after=None):
-        self.hostname, self.move_ok, self.fail_after = hostname, move_ok, fail_after
-        self.log = [("connect", hostname)]
-        self.position = np.array([0.5, 0.0, 0.4])
-
-    def get_robot(self):
-        return RecordingRobot(self.log)
-
-    def move_to_pose(self, positions, orientations, speed_factor):
-        self.log.append(("move_to_pose", np.array(positions), np.array(orientations), speed_factor))
-        self.position = np.array(positions[-1])
-        return self.move_ok
-
-    def move_to_joint_position(self, waypoints, speed_factor):
-        self.log.append(("move_to_joint_position", np.array(waypoints), speed_factor))
-        return True
-
-    def start_controller(self, controller):
-        self.log.append(("start_controller", controller))
-
-    def create_context(self, frequency, max_runtime):
-        self.log.append(("create_context", frequency, max_runtime))
-        return RecordingContext(self.log, frequency, max_runtime, self.fail_after)
-
-    def stop_controller(self):
-        self.log.append(("stop_controller",))
-
-    def get_position(self):
-        return self.position
-
-    def get_pose(self):
-        pose = np.eye(4)
-        pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool pointing down
-        pose[:3, 3] = self.position
-        return pose
-
-    def raise_error(self):
-        self.log.append(("raise_error",))
-        raise RuntimeError("libfranka: Motion finished commanded, but the robot is still moving!")
-
-    def recover(self):
-        self.log.append(("recover",))
-
-
+ROOT = Path(__file__).resolve().parents[1]
 CONFIG = FrankaConfig(hostname="franka.lab")
-POINT = np.array([0.5, 0.05, CONFIG.table_z + CONFIG.cloth_thickness + CONFIG.finger_radius])
-DIRECTION = np.array([1.0, 0.0])
+REST_Z = CONFIG.table_z + CONFIG.cloth_thickness + CONFIG.finger_radius
+POINT = (0.5, 0.05, REST_Z)
+PUSH = Push.of(POINT, (1.0, 0.0), 0.08)
 
 
-def connect(**kwargs):
-    holder = {}
+def connect(config: FrankaConfig = CONFIG, **options) -> tuple[FrankaRobot, FakePanda]:
+    """A FrankaRobot on a FakePanda whose cloth stops the finger at its resting height."""
+    options.setdefault(
+        "floor_z", config.table_z + config.cloth_thickness + config.finger_radius + config.finger_length
+    )
+    factory, made = FakePanda.factory(**options)
+    robot = FrankaRobot(
+        config,
+        panda_factory=factory,
+        impedance_controller=lambda **kwargs: made["panda"].impedance_controller(**kwargs),
+    )
+    return robot, made["panda"]
 
-    def factory(hostname):
-        holder["panda"] = RecordingPanda(hostname, **kwargs)
-        return holder["panda"]
 
-    return FrankaRobot(CONFIG, panda_factory=factory), holder["panda"]
+def test_the_stand_in_keeps_panda_py_context_and_error_semantics():
+    panda = FakePanda("franka.lab")
+    bare = panda.create_context(frequency=1000.0, max_runtime=2.0)
+    assert not bare.ok()  # no `with`: the clock counts from its epoch, so max_runtime is long past
+    with panda.create_context(frequency=1000.0, max_runtime=0.01) as ctx:
+        ticks = 0
+        while ctx.ok():
+            ticks += 1
+    assert ticks == 10 and ctx.time == pytest.approx(0.01)
+    assert panda.raise_error() is None  # no error pending: returns normally
+    panda.inject_control_error("libfranka: reflex")
+    with pytest.raises(RuntimeError, match="reflex"):
+        panda.raise_error()
+    assert panda.raise_error() is None  # raising consumed it
+    assert isinstance(bare, FakeContext)
 
 
-def names(log):
-    return [entry[0] for entry in log]
-
-
-def test_connect_sets_collision_thresholds_explicitly_on_a_recording_stand_in_for_panda():
+def test_connect_sets_collision_thresholds_explicitly():
     _, panda = connect()
     assert panda.log[0] == ("connect", "franka.lab")
     name, thresholds = panda.log[1]
     assert name == "set_collision_behavior"
-    assert list(thresholds[0]) == list(CONFIG.torque_thresholds) and list(thresholds[2]) == list(CONFIG.force_thresholds)
+    assert list(thresholds[1]) == list(CONFIG.torque_thresholds) and list(thresholds[3]) == list(
+        CONFIG.force_thresholds
+    )
 
 
-def test_push_command_sequence_on_a_recording_stand_in_for_panda():
+def test_the_drag_streams_impedance_targets_from_contact_start_to_end_at_the_press_depth():
     robot, panda = connect()
-    report = robot.push(POINT, DIRECTION, 0.08)
-    sequence = [n for n in names(panda.log) if n != "set_collision_behavior"]
-    assert sequence == ["connect", "move_to_pose", "start_controller", "create_context", "stop_controller",
-                        "move_to_joint_position"]
+    report = robot.push(PUSH)
+    pressed_flange_z = REST_Z - CONFIG.press_depth + CONFIG.finger_length
+    targets = panda.targets("set_control")
+    duration = next(e for e in panda.log if e[0] == "create_context")[2]
+    assert len(targets) == pytest.approx(duration * CONFIG.control_frequency, abs=2)  # every tick streamed
+    contact = np.array([t.position for t in targets if t.position[2] <= pressed_flange_z + 1e-4])
+    assert contact[:, 2] == pytest.approx(pressed_flange_z, abs=1e-4)
+    assert contact[0, :2] == pytest.approx(POINT[:2], abs=1e-3)
+    assert contact[-1, :2] == pytest.approx(PUSH.end[:2], abs=1e-3)
+    assert np.all(np.diff(contact[:, 0]) >= -1e-9) and contact[:, 1] == pytest.approx(POINT[1], abs=1e-9)
+    assert len(contact) > 0.25 * len(targets)  # the drag is a quarter of the loop or more, not a blip
+    assert all(t.orientation_xyzw == pytest.approx([1.0, 0.0, 0.0, 0.0]) for t in targets)
+    # The report says where the finger was at the end of the contact (it lags the target), not the plan.
+    assert report.end[0] == pytest.approx(PUSH.end[0], abs=0.005) and report.end[0] != PUSH.end[0]
+    assert report.end[2] == pytest.approx(REST_Z, abs=1e-6)  # the cloth held it up
+    assert report.message == "pushed" and not report.stopped and robot.state() == "idle"
+
+
+def test_push_command_sequence():
+    robot, panda = connect()
+    robot.push(PUSH)
+    sequence = [
+        n
+        for n in panda.names()
+        if n
+        in ("move_to_pose", "start_controller", "create_context", "stop_controller", "move_to_joint_position")
+    ]
+    assert sequence == [
+        "move_to_pose",
+        "start_controller",
+        "create_context",
+        "stop_controller",
+        "move_to_joint_position",
+    ]
     _, positions, orientations, speed = next(e for e in panda.log if e[0] == "move_to_pose")
-    assert positions[0] == pytest.approx(POINT + [0, 0, CONFIG.lift + CONFIG.finger_length])
+    assert positions[0] == pytest.approx(np.add(POINT, [0, 0, CONFIG.lift + CONFIG.finger_length]))
     assert orientations[0] == pytest.approx([1.0, 0.0, 0.0, 0.0])  # scalar-last quaternion, tool down, yaw 0
     assert speed == CONFIG.move_speed_factor
     controller = next(e[1] for e in panda.log if e[0] == "start_controller")
@@ -128,81 +120,166 @@ def test_push_command_sequence_on_a_recording_stand_in_for_panda():
     assert frequency == CONFIG.control_frequency and runtime > 0.5
     home = next(e[1] for e in panda.log if e[0] == "move_to_joint_position")
     assert home[0] == pytest.approx(CONFIG.home_joints)
-    assert report.start == pytest.approx(tuple(POINT)) and report.end == pytest.approx(tuple(POINT + [0.08, 0, 0]))
-    assert report.message == "pushed" and robot.state() == "idle"
 
 
 def test_the_plan_uses_the_real_panda_kinematics():
     robot, _ = connect()
-    plan = robot.plan_push(POINT, DIRECTION, 0.08)
+    plan = robot.plan_push(PUSH)
     assert len(plan.joint_solutions) == 4
-    for q, waypoint in zip(plan.joint_solutions, plan.waypoints):
+    for q, target in zip(plan.joint_solutions, plan.targets):
         flange = panda_py.fk(q)
-        assert flange[:3, 3] == pytest.approx(waypoint + [0, 0, CONFIG.finger_length], abs=1e-3)
+        assert flange[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
         assert flange[:3, 2] == pytest.approx([0, 0, -1], abs=1e-6)  # tool z points down
-    pressed = plan.contact_path[1][2] - (plan.waypoints[1][2] + CONFIG.finger_length)
-    assert pressed == pytest.approx(-CONFIG.press_depth)
+    assert plan.targets[1][2] == pytest.approx(REST_Z - CONFIG.press_depth)
 
 
 def test_a_push_near_the_base_turns_the_wrist_instead_of_being_refused():
-    near_base = np.array([0.27, 0.05, POINT[2]])
-    along_y = np.array([0.0, 1.0])
-    fixed_yaw = FrankaRobot(CONFIG, panda_factory=RecordingPanda)
+    near_base = Push.of((0.27, 0.05, REST_Z), (0.0, 1.0), 0.05)
+    fixed_yaw, _ = connect()
     fixed_yaw.reach.yaws = (0.0,)
     with pytest.raises(TargetRefused, match="out of the Panda's reach"):
-        fixed_yaw.plan_push(near_base, along_y, 0.05)
+        fixed_yaw.plan_push(near_base)
     robot, panda = connect()
-    plan = robot.plan_push(near_base, along_y, 0.05)
+    plan = robot.plan_push(near_base)
     rotation = panda_py.fk(plan.joint_solutions[0])[:3, :3]
     assert rotation[:, 2] == pytest.approx([0, 0, -1], abs=1e-6)
     assert np.degrees(np.arctan2(rotation[1, 0], rotation[0, 0])) == pytest.approx(45.0, abs=1e-3)
-    for q, waypoint in zip(plan.joint_solutions, plan.waypoints):
+    for q, target in zip(plan.joint_solutions, plan.targets):
         assert panda_py.fk(q)[:3, :3] == pytest.approx(rotation, abs=1e-6)  # one yaw for the whole push
-        assert panda_py.fk(q)[:3, 3] == pytest.approx(waypoint + [0, 0, CONFIG.finger_length], abs=1e-3)
-    robot.push(near_base, along_y, 0.05)
-    _, _, orientations, _ = next(e for e in panda.log if e[0] == "move_to_pose")
-    assert orientations[0] == pytest.approx(plan.orientation_xyzw)
+        assert panda_py.fk(q)[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
+    robot.push(near_base)
+    assert panda.targets("move_to_pose")[0].orientation_xyzw == pytest.approx(plan.orientation_xyzw)
     assert plan.orientation_xyzw == pytest.approx([np.cos(np.pi / 8), np.sin(np.pi / 8), 0.0, 0.0])
+    assert all(t.orientation_xyzw == pytest.approx(plan.orientation_xyzw) for t in panda.targets())
 
 
 @pytest.mark.parametrize(
     "point,distance,message",
-    [((0.95, 0.0, 0.025), 0.05, "outside the workspace"), ((0.5, 0.0, 0.025), 0.6, "outside the workspace"),
-     ((0.78, 0.34, 0.025), 0.01, "reach")],
+    [
+        ((0.95, 0.0, REST_Z), 0.05, "outside the workspace"),
+        ((0.5, 0.0, REST_Z), 0.6, "outside the workspace"),
+        ((0.78, 0.34, REST_Z), 0.01, "reach"),
+        ((0.5, 0.0, REST_Z - 0.015), 0.05, "below the table"),
+    ],
 )
-def test_refused_targets_send_nothing_to_the_recording_stand_in_for_panda(point, distance, message):
+def test_refused_targets_send_nothing(point, distance, message):
     robot, panda = connect()
     before = list(panda.log)
     with pytest.raises(TargetRefused, match=message):
-        robot.push(np.array(point), DIRECTION, distance)
-    assert panda.log == before
+        robot.push(Push.of(point, (1.0, 0.0), distance))
+    assert panda.log == before and not panda.commands
 
 
-def test_a_failed_move_calls_raise_error_and_becomes_a_fault_on_a_recording_stand_in_for_panda():
-    robot, panda = connect(move_ok=False)
-    with pytest.raises(RobotFault, match="moving above the operation point failed: libfranka"):
-        robot.push(POINT, DIRECTION, 0.08)
-    assert "raise_error" in names(panda.log) and "start_controller" not in names(panda.log)
-    assert robot.state().startswith("fault")
-    robot.reset_stop()
-    assert names(panda.log)[-1] == "recover" and robot.state() == "idle"
-
-
-def test_a_control_loop_error_surfaces_and_the_controller_stops_on_a_recording_stand_in_for_panda():
-    robot, panda = connect(fail_after=100)
-    with pytest.raises(RobotFault, match="control loop stopped: libfranka: Move command aborted"):
-        robot.push(POINT, DIRECTION, 0.08)
-    assert names(panda.log)[-1] == "stop_controller"
-
-
-def test_e_stop_stops_motion_and_refuses_pushes_on_a_recording_stand_in_for_panda():
+def test_e_stop_in_the_control_loop_ends_it_at_the_next_tick_and_reports_where_the_finger_stopped():
     robot, panda = connect()
-    robot.stop()
-    assert names(panda.log)[-1] == "robot.stop"
+    panda.at_tick[1500] = robot.stop  # the operator's e-stop, mid-drag
+    report = robot.push(PUSH)
+    streamed = panda.targets("set_control")
+    assert max(t.tick for t in streamed) == 1500  # nothing was sent after the tick the stop came in
+    assert report.stopped and "e-stop" in report.message and robot.state() == "stopped (e-stop)"
+    assert report.end == pytest.approx(tuple(panda.get_position() - [0, 0, CONFIG.finger_length]))
+    assert POINT[0] < report.end[0] < PUSH.end[0] - 0.01  # where it stopped, not the planned end
+    assert "move_to_joint_position" not in panda.names()  # the arm stays where the e-stop caught it
+    assert robot.estopped()
     with pytest.raises(TargetRefused, match="e-stop"):
-        robot.push(POINT, DIRECTION, 0.08)
+        robot.push(PUSH)
     robot.reset_stop()
-    robot.push(POINT, DIRECTION, 0.08)
+    assert not robot.estopped() and robot.state() == "idle"
+    before = len(panda.targets())
+    assert robot.push(PUSH).message == "pushed"  # the stop's pending libfranka error did not fail it
+    assert len(panda.targets()) - before > 1000
+
+
+def test_e_stop_during_the_approach_reports_a_stop_before_contact():
+    robot, panda = connect()
+    panda.during_move["move_to_pose"] = robot.stop
+    report = robot.push(PUSH)
+    assert report.stopped and "before the finger touched" in report.message
+    assert "start_controller" not in panda.names() and not panda.targets()
+    robot.reset_stop()
+    assert robot.push(PUSH).message == "pushed"
+
+
+def test_a_move_that_returns_false_without_a_libfranka_error_is_a_clear_fault():
+    robot, panda = connect(move_to_pose_result="short")
+    with pytest.raises(
+        RobotFault,
+        match="moving above the operation point did not reach its goal and libfranka reported no error",
+    ):
+        robot.push(PUSH)
+    assert "start_controller" not in panda.names() and robot.state().startswith("fault")
+
+
+def test_a_failed_move_raises_the_libfranka_error_as_a_fault():
+    robot, panda = connect(move_to_pose_result="error")
+    with pytest.raises(RobotFault, match="moving above the operation point failed: libfranka: .*reflex"):
+        robot.push(PUSH)
+    assert "raise_error" in panda.names() and "start_controller" not in panda.names()
+    robot.reset_stop()
+    assert panda.names()[-1] == "automatic_error_recovery" and robot.state() == "idle"
+
+
+def test_a_control_loop_error_surfaces_and_the_controller_stops():
+    robot, panda = connect()
+    panda.at_tick[100] = panda.inject_control_error
+    with pytest.raises(RobotFault, match="control loop stopped: libfranka: Move command aborted"):
+        robot.push(PUSH)
+    assert "stop_controller" in panda.names()[-3:] and robot.state().startswith("fault")
+    assert "move_to_joint_position" not in panda.names()
+
+
+@pytest.mark.parametrize(
+    "result,message", [("short", "did not reach its goal"), ("error", "failed: libfranka")]
+)
+def test_failed_homing_after_the_drag_is_a_fault(result, message):
+    robot, panda = connect(homing_result=result)
+    with pytest.raises(RobotFault, match=f"moving to the observation pose {message}"):
+        robot.push(PUSH)
+    assert len(panda.targets()) > 1000 and robot.state().startswith("fault")
+
+
+def test_failed_recovery_is_a_fault_naming_desk():
+    robot, panda = connect(move_to_pose_result="error", recovery_fails=True)
+    with pytest.raises(RobotFault):
+        robot.push(PUSH)
+    with pytest.raises(RobotFault, match="automatic error recovery failed: libfranka: .*use Desk"):
+        robot.reset_stop()
+    assert robot.state().startswith("fault") and "automatic_error_recovery" not in panda.names()
+
+
+def test_a_second_push_while_one_runs_is_refused():
+    robot, panda = connect()
+    refusals = []
+
+    def second_push():
+        try:
+            robot.push(PUSH)
+        except TargetRefused as refusal:
+            refusals.append(str(refusal))
+
+    panda.at_tick[500] = second_push
+    assert robot.push(PUSH).message == "pushed"
+    assert len(refusals) == 1 and "already moving" in refusals[0]
+    assert len(panda.targets("move_to_pose")) == 1
+
+
+def test_move_to_flange_uses_the_in_limit_ik_check():
+    robot, panda = connect()
+    view = make_pose(
+        cv2.Rodrigues(np.array([-0.53, 0.26, -1.32]))[0] @ np.diag([1.0, -1.0, -1.0]), [0.458, 0.123, 0.473]
+    )  # a 31° tilted calibration view
+    q = np.array(CONFIG.home_joints)
+    assert any(
+        np.all(np.isfinite(s)) for s in panda_py.ik_full(view, q, q[6])
+    )  # finite, but only out of limits
+    with pytest.raises(TargetRefused, match="out of the Panda's reach within its joint limits"):
+        robot.move_to_flange(view)
+    assert not panda.commands
+    reachable = make_pose(
+        cv2.Rodrigues(np.array([0.2, -0.1, 0.0]))[0] @ np.diag([1.0, -1.0, -1.0]), [0.45, 0.0, 0.45]
+    )
+    robot.move_to_flange(reachable)
+    assert panda.targets("move_to_pose")[0].position == pytest.approx(reachable[:3, 3])
 
 
 def test_connecting_to_an_absent_robot_is_one_clear_error():
@@ -212,11 +289,108 @@ def test_connecting_to_an_absent_robot_is_one_clear_error():
     assert time.monotonic() - began < 5
 
 
-def test_the_config_file_round_trips_and_rejects_unknown_keys(tmp_path):
+@pytest.fixture
+def silent_franka_port():
+    """Something on 127.0.0.1 that accepts libfranka's TCP connection (port 1337) and never answers —
+    what an unroutable address behind a proxy, or the wrong machine, looks like to libfranka."""
+    listener = socket.socket()
+    try:
+        listener.bind(("127.0.0.1", 1337))
+    except OSError:
+        listener.close()
+        pytest.skip("port 1337 is in use here")
+    listener.listen()
+    yield
+    listener.close()  # libfranka's abandoned attempt then fails at once
+
+
+def test_a_robot_host_that_never_answers_times_out_with_progress_and_one_line(silent_franka_port):
+    lines = []
+    began = time.monotonic()
+    with pytest.raises(
+        DeviceUnavailable, match="no Franka reachable at 127.0.0.1: libfranka got no answer within 0.5 s"
+    ):
+        FrankaRobot(FrankaConfig(hostname="127.0.0.1", connect_timeout_s=0.5), progress=lines.append)
+    assert time.monotonic() - began < 2.0
+    assert lines == ["connecting to the Franka at 127.0.0.1 (waiting up to 0.5 s)…"]
+
+
+def test_the_config_file_round_trips_and_bad_files_are_one_line(tmp_path):
     path = tmp_path / "franka.json"
     path.write_text(json.dumps({**CONFIG.to_dict(), "hostname": "10.0.0.2"}))
     loaded = FrankaConfig.load(path)
     assert loaded.hostname == "10.0.0.2" and loaded.home_joints == CONFIG.home_joints
-    path.write_text(json.dumps({"hostnmae": "x"}))
-    with pytest.raises(ValueError, match="unknown Franka config keys"):
-        FrankaConfig.load(path)
+    assert FrankaConfig.load(ROOT / "static" / "franka.json") == FrankaConfig()
+    for text, message in [
+        ('{"hostnmae": "x"}', "unknown key hostnmae"),
+        ('{"lift": "5 cm"}', r"\$.lift"),
+        ("{", "cannot read"),
+        ('{"torque_thresholds": [1, 2]}', "needs 7 values"),
+    ]:
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message) as error:
+            FrankaConfig.load(path)
+        assert str(path) in str(error.value) and "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize(
+    "key,value,limit",
+    [
+        ("press_depth", 0.5, f"[0, {MAX_PRESS_DEPTH:g}] m"),
+        ("press_depth", -0.01, "[0, 0.02] m"),
+        ("lift", 0.0, "[0.01, 0.2] m"),
+        ("move_speed_factor", 5.0, "(0, 0.5]"),
+        ("drag_speed_factor", 0.0, "(0, 0.2]"),
+        ("stiffness_z", 1e5, "(0, 3000] N/m"),
+        ("stiffness_rotation", -1.0, "(0, 300] Nm/rad"),
+        ("torque_thresholds", (1e6,) * 7, "(0, 100] Nm"),
+        ("force_thresholds", (30.0,) * 5 + (float("nan"),), "(0, 100] N"),
+        ("control_frequency", 5000.0, "[100, 1000] Hz"),
+        ("home_joints", (0.0, 0.0, 0.0, 0.5, 0.0, 1.5, 0.7), "joint 4"),
+        ("workspace_lower", (0.9, -0.35, 0.0), "workspace box is empty"),
+        ("finger_length", 2.0, "[0.02, 0.4] m"),
+    ],
+)
+def test_franka_config_values_are_range_checked(key, value, limit):
+    with pytest.raises(ConfigError, match=key.split("_")[0] if key.startswith("workspace") else key) as error:
+        FrankaConfig(**{**CONFIG.to_dict(), key: value})
+    assert limit in str(error.value)
+
+
+def test_a_press_that_would_trip_the_force_threshold_is_refused():
+    with pytest.raises(ConfigError, match="stiffness_z × press_depth = 40 N.*z force threshold"):
+        FrankaConfig(stiffness_z=2000.0, press_depth=0.02)
+
+
+def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(tmp_path):
+    frames = tmp_path / "camera"
+    frames.mkdir()
+    shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
+    camera = FolderCamera(frames, fps=1000)
+    robot, panda = connect()
+    never_flat = TrialConfig(stop=StopRule(target_relative_coverage=1.5))  # the folder shows one image
+    engine = TrialEngine(
+        camera, robot, CONFIG.table, "franka", never_flat, sessions_root=tmp_path / "sessions"
+    )
+    try:
+        engine.capture_reference()
+        trial = engine.start_trial("human")
+        start, end = project_points(
+            camera.intrinsics,
+            camera.base_T_cam,
+            np.array([[0.5, 0.0, CONFIG.table.cloth_top_z], [0.56, 0.0, CONFIG.table.cloth_top_z]]),
+        )
+        action = PixelAction(tuple(start), tuple(end), "human")
+        engine.execute(action)
+        panda.at_tick[200] = panda.inject_control_error
+        with pytest.raises(RobotFault, match="reflex"):
+            engine.execute(action)
+    finally:
+        engine.close()
+    steps = load_session(trial.folder).steps
+    pushed, faulted = steps[1], steps[2]
+    assert pushed["robot"]["message"] == "pushed" and pushed["fault"] is None
+    assert pushed["action"]["metres"]["distance"] == pytest.approx(0.06, abs=1e-3)
+    assert pushed["robot"]["end"][0] == pytest.approx(0.56, abs=0.005)
+    assert faulted["robot"] is None and "control loop stopped" in faulted["fault"]
+    assert faulted["action"]["metres"]["point"][:2] == pytest.approx([0.5, 0.0], abs=1e-3)

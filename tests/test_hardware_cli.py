@@ -9,24 +9,36 @@ import cv2
 import numpy as np
 import pytest
 
+import robot.franka
 from app.backends import choose_backend
 from app.calibrate import capture_views, orbit_poses
 from app.hardware import OfflineRobot
-from robot.calibration import load_calibration, rotation_angle_deg
+from robot.calibration import (
+    CalibrationError,
+    HandEyeResult,
+    load_calibration,
+    rotation_angle_deg,
+    save_calibration,
+)
 from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.geometry import invert_pose
-from robot.protocols import TargetRefused
+from robot.protocols import Push, TargetRefused
 
-from .test_calibration import BOARD, INTRINSICS, TRUE_TOOL_T_CAM, views
-from .test_franka import RecordingPanda
+from .fakes import BOARD, INTRINSICS, TRUE_TOOL_T_CAM, FakePanda, views
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def mword(*args):
-    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, cwd=ROOT,
-                          timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "app.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+        timeout=120,
+    )
 
 
 def test_calibrate_from_a_saved_folder_writes_the_calibration_file(tmp_path):
@@ -38,10 +50,20 @@ def test_calibrate_from_a_saved_folder_writes_the_calibration_file(tmp_path):
     (tmp_path / "poses.json").write_text(json.dumps(entries))
     (tmp_path / "intrinsics.json").write_text(json.dumps(INTRINSICS.to_dict()))
     out = tmp_path / "calibration.json"
-    run = mword("calibrate", "--from", str(tmp_path), "--board", "9x6", "--square", str(BOARD.square), "--out", str(out))
+    run = mword(
+        "calibrate",
+        "--from",
+        str(tmp_path),
+        "--board",
+        "9x6",
+        "--square",
+        str(BOARD.square),
+        "--out",
+        str(out),
+    )
     assert run.returncode == 0, run.stderr
     assert "board consistency residual" in run.stdout and "WARNING" not in run.stdout
-    intrinsics, tool_T_cam = load_calibration(out)
+    _, tool_T_cam = load_calibration(out)
     error = invert_pose(TRUE_TOOL_T_CAM) @ tool_T_cam
     assert rotation_angle_deg(error[:3, :3]) < 0.5 and np.linalg.norm(error[:3, 3]) < 0.002
 
@@ -59,15 +81,14 @@ def test_the_capture_loop_moves_captures_and_returns_home_on_a_recording_stand_i
     images, _ = views(3, 20)
     for number, image in enumerate(images):
         cv2.imwrite(str(frames / f"{number}.png"), image)
-    holder = {}
-    robot = FrankaRobot(FrankaConfig(), panda_factory=lambda host: holder.setdefault("panda", RecordingPanda(host)))
-    panda = holder["panda"]
+    factory, made = FakePanda.factory()
+    robot = FrankaRobot(FrankaConfig(), panda_factory=factory)
+    panda = made["panda"]
     panda.position = np.array([0.45, 0.0, 0.45])
     out = tmp_path / "views"
-    captured, poses = capture_views(robot, FolderCamera(frames), out, count=6, tilt_deg=20, settle_s=0)
-    moves = [entry for entry in panda.log if entry[0] == "move_to_pose"]
-    assert len(moves) == 6 and len(captured) == 6
-    assert [entry[0] for entry in panda.log][-1] == "move_to_joint_position"  # back to the observation pose
+    captured, _ = capture_views(robot, FolderCamera(frames), out, count=6, tilt_deg=20, settle_s=0)
+    assert len(panda.targets("move_to_pose")) == 6 and len(captured) == 6
+    assert [n for n in panda.names() if n.startswith("move_to")][-1] == "move_to_joint_position"  # back home
     index = json.loads((out / "poses.json").read_text())
     assert [entry["image"] for entry in index] == [f"view_{n:02d}.png" for n in range(6)]
     assert all((out / entry["image"]).is_file() for entry in index)
@@ -82,6 +103,13 @@ def test_orbit_poses_tilt_about_the_board_point():
         assert 11 < rotation_angle_deg(home[:3, :3].T @ pose[:3, :3]) < 21
 
 
+@pytest.fixture
+def calibration_file(tmp_path):
+    """A valid calibration file, so the fallback under test is the device's, not the file's."""
+    result = HandEyeResult(TRUE_TOOL_T_CAM, "park", 12, 0.3, 0.05, 30.0)
+    return str(save_calibration(tmp_path / "calibration.json", INTRINSICS, result))
+
+
 def test_absent_hardware_falls_back_to_the_sim_with_one_line():
     notices = []
     backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append)
@@ -92,6 +120,81 @@ def test_absent_hardware_falls_back_to_the_sim_with_one_line():
         backend.close()
 
 
+def test_an_absent_robot_with_a_valid_calibration_gives_one_line_and_the_sim(calibration_file):
+    notices = []
+    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append, calibration=calibration_file)
+    try:
+        assert backend.name == "sim" and len(notices) == 1
+        assert (
+            "no Franka reachable at 127.0.0.1" in notices[0]
+            and "falling back to the simulated world" in notices[0]
+        )
+    finally:
+        backend.close()
+
+
+def test_an_absent_camera_with_a_robot_and_a_valid_calibration_gives_one_line_and_the_sim(
+    calibration_file, monkeypatch
+):
+    made = {}
+    monkeypatch.setattr(
+        robot.franka,
+        "connect_panda",
+        lambda host, timeout_s, progress: made.setdefault("panda", FakePanda(host)),
+    )
+    notices = []
+    backend = choose_backend(
+        "franka", "realsense", "franka.lab", notices.append, calibration=calibration_file
+    )
+    try:
+        assert made["panda"].hostname == "franka.lab"  # the robot was there; the camera was not
+        assert backend.name == "sim" and len(notices) == 1
+        assert "RealSense" in notices[0] and "falling back to the simulated world" in notices[0]
+        assert not made["panda"].commands  # nothing moved before the camera was found missing
+    finally:
+        backend.close()
+
+
+def test_a_calibration_file_with_a_non_rigid_tool_T_cam_is_refused(calibration_file, tmp_path):
+    data = json.loads(Path(calibration_file).read_text())
+    data["tool_T_cam"] = (
+        np.array(data["tool_T_cam"]) @ np.diag([1.5, 1.0, 1.0, 1.0])
+    ).tolist()  # scaled, sheared
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(CalibrationError, match="tool_T_cam is not a rigid transform"):
+        load_calibration(bad)
+    notices = []
+    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append, calibration=str(bad))
+    try:
+        assert backend.name == "sim" and "not a rigid transform" in notices[0]
+    finally:
+        backend.close()
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("{", "cannot read the Franka config"),
+        ('{"press_depth": 0.5}', "press_depth 0.5 m is outside"),
+        ('{"lift": "high"}', "Expected `float`, got `str`"),
+    ],
+)
+def test_a_bad_robot_config_is_one_line_from_the_cli(tmp_path, text, message):
+    path = tmp_path / "franka.json"
+    path.write_text(text)
+    run = mword("serve", "--backend", "franka", "--robot-config", str(path), "--port", "0")
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert run.stderr.count("\n") == 1 and message in run.stderr and str(path) in run.stderr
+
+
+def test_a_garbage_poses_file_for_calibrate_is_one_line(tmp_path):
+    (tmp_path / "poses.json").write_text('[{"image": "view_00.png", "base_T_tool": "identity"}]')
+    cv2.imwrite(str(tmp_path / "view_00.png"), np.zeros((10, 10, 3), np.uint8))
+    run = mword("calibrate", "--from", str(tmp_path))
+    assert run.returncode == 2 and "Traceback" not in run.stderr and "base_T_tool" in run.stderr
+
+
 def test_a_recorded_camera_without_a_robot_is_offline_analysis(tmp_path):
     images, _ = views(1, 20)
     cv2.imwrite(str(tmp_path / "0.png"), images[0])
@@ -99,4 +202,4 @@ def test_a_recorded_camera_without_a_robot_is_offline_analysis(tmp_path):
     assert backend.name == "recorded" and isinstance(backend.robot, OfflineRobot)
     assert backend.camera.read().image.shape == images[0].shape
     with pytest.raises(TargetRefused, match="no robot to move"):
-        backend.robot.check_push(np.zeros(3), np.array([1.0, 0.0]), 0.05)
+        backend.robot.check_push(Push.of((0.5, 0.0, 0.023), (1.0, 0.0), 0.05))

@@ -10,7 +10,7 @@ import pytest
 
 from perception import analyze
 from robot.geometry import pixels_to_plane, project_points
-from robot.protocols import Camera, Robot, TargetRefused
+from robot.protocols import Camera, Push, Robot, TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
@@ -89,10 +89,10 @@ def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, seed):
     load_task(world, "easy", seed)
     state = world.get_state()
     point, direction, distance, before = mword_push(world, camera)
-    robot.push(point, direction, distance)
+    robot.push(Push.of(point, direction, distance))
     after_good = coverage(camera)
     world.set_state(state)
-    robot.push(point, -direction, distance)
+    robot.push(Push.of(point, -direction, distance))
     after_bad = coverage(camera)
     assert after_good > before + 0.003
     assert after_bad < before
@@ -119,11 +119,11 @@ def test_twenty_random_actions_do_not_explode(sim):
         point[2] = world.config.table.finger_center_z
         angle = rng.uniform(0, 2 * np.pi)
         try:
-            report = robot.push(point, np.array([np.cos(angle), np.sin(angle)]), float(rng.uniform(0.03, 0.12)))
+            report = robot.push(Push.of(point, (np.cos(angle), np.sin(angle)), float(rng.uniform(0.03, 0.12))))
         except TargetRefused:
             continue
         done += 1
-        assert report.duration_s > 0 and report.finger_path
+        assert report.duration_s > 0 and not report.stopped
         vertices = world.cloth_vertices()
         assert np.all(np.isfinite(vertices))
         assert vertices[:, 2].min() > -0.01 and vertices[:, 2].max() < 0.3
@@ -146,7 +146,7 @@ def test_refused_targets_move_nothing(sim, point, direction, distance, message):
     load_task(world, "easy", 0)
     before = world.get_state()
     with pytest.raises(TargetRefused, match=message):
-        robot.push(np.array(point), np.array(direction), distance)
+        robot.push(Push.of(point, direction, distance))
     assert np.array_equal(world.get_state(), before)
 
 
@@ -156,13 +156,13 @@ def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim):
     point, direction, _, _ = mword_push(world, camera)
     timer = threading.Timer(0.25, robot.stop)
     timer.start()
-    report = robot.push(point, direction, 0.2)
+    report = robot.push(Push.of(point, direction, 0.2))
     timer.join()
-    dragged = np.linalg.norm(np.subtract(report.finger_path[-1][:2], point[:2]))
+    dragged = np.linalg.norm(np.subtract(report.end[:2], point[:2]))
     assert dragged < 0.15
-    assert "e-stop" in report.message and "stopped" in robot.state()
+    assert report.stopped and "e-stop" in report.message and "stopped" in robot.state()
     with pytest.raises(TargetRefused, match="e-stop"):
-        robot.push(point, direction, 0.05)
+        robot.push(Push.of(point, direction, 0.05))
     robot.reset_stop()
     assert robot.state() == "idle"
 

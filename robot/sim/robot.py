@@ -1,8 +1,9 @@
 """The simulated Panda: the ball finger as a `Robot`, refusing what the real arm would refuse.
 
-Targets are checked exactly as for the Franka backend — the workspace box, then panda-py's
-offline IK for every waypoint with the tool pointing down — before the finger moves. The world
-frame is the Panda base frame, so the same numbers mean the same place on both backends.
+Targets are checked by the same `PushGuard` as on the Franka backend — the workspace box, the
+table plane, then panda-py's offline IK with the tool pointing down — before the finger moves.
+The world frame is the Panda base frame, so the same numbers mean the same place on both
+backends. The sim presses with a capped force rather than a depth, so its guard has no press depth.
 """
 
 from __future__ import annotations
@@ -10,10 +11,8 @@ from __future__ import annotations
 import threading
 import time
 
-import numpy as np
-
-from ..protocols import PushReport, RobotFault, TargetRefused
-from ..workspace import PandaReach, Workspace, push_waypoints
+from ..protocols import Push, PushReport, RobotFault, TargetRefused
+from ..workspace import PandaReach, PushGuard, Workspace
 from .world import SimExploded, SimWorld
 
 LIFT = 0.05
@@ -21,12 +20,14 @@ LIFT = 0.05
 
 class SimRobot:
     def __init__(
-        self, world: SimWorld, workspace: Workspace | None = None, reach: PandaReach | None = None,
+        self,
+        world: SimWorld,
+        workspace: Workspace | None = None,
+        reach: PandaReach | None = None,
         drag_speed: float = 0.25,
     ) -> None:
         self.world = world
-        self.workspace = workspace or Workspace()
-        self.reach = reach or PandaReach()
+        self.guard = PushGuard(workspace or Workspace(), world.config.table, reach or PandaReach(), LIFT)
         self.drag_speed = drag_speed
         self._state = "idle"
         self._busy = threading.Lock()
@@ -34,30 +35,27 @@ class SimRobot:
     def home(self) -> None:
         self.world.teleport_finger(self.world.config.home)
 
-    def check_push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> None:
-        if self.world.stop_requested.is_set():
+    def check_push(self, push: Push) -> None:
+        if self.estopped():
             raise TargetRefused("the e-stop is engaged: release it before sending a push")
-        waypoints = push_waypoints(point, direction, distance, LIFT)
-        self.workspace.check(waypoints, "push waypoint")
-        self.reach.check(waypoints, "push waypoint")
+        self.guard.check(push)
 
-    def push(self, point: np.ndarray, direction: np.ndarray, distance: float) -> PushReport:
-        self.check_push(point, direction, distance)
+    def push(self, push: Push) -> PushReport:
+        self.check_push(push)
         if not self._busy.acquire(blocking=False):
             raise TargetRefused("the robot is already moving: wait for the current push to finish")
         try:
-            waypoints = push_waypoints(point, direction, distance, LIFT)
             self._state = "moving"
             wall, sim = time.perf_counter(), self.world.data.time
-            path = self.world.press_drag_lift(waypoints[1][:2], waypoints[2][:2], speed=self.drag_speed)
+            path = self.world.press_drag_lift(push.point[:2], push.end[:2], speed=self.drag_speed)
             self.world.simulate(0.2)
             self.world.check_sane()
-            stopped = self.world.stop_requested.is_set()
+            stopped = self.estopped()
             self._state = "stopped (e-stop)" if stopped else "idle"
             return PushReport(
-                start=tuple(float(x) for x in waypoints[1]),
-                end=tuple(float(x) for x in waypoints[2]),
-                finger_path=path,
+                start=push.point,
+                end=path[-1],
+                stopped=stopped,
                 duration_s=time.perf_counter() - wall,
                 sim_time_s=float(self.world.data.time - sim),
                 message="stopped by the e-stop mid-drag" if stopped else "pushed",
@@ -71,6 +69,9 @@ class SimRobot:
     def stop(self) -> None:
         self.world.stop_requested.set()
         self._state = "stopped (e-stop)"
+
+    def estopped(self) -> bool:
+        return self.world.stop_requested.is_set()
 
     def reset_stop(self) -> None:
         self.world.stop_requested.clear()
