@@ -47,7 +47,7 @@ class PixelAction:
                 "the two clicks are at the same place: click the point, then a direction away from it"
             )
         end = np.add(first, delta / length * distance_px)
-        return cls(tuple(map(float, first)), (float(end[0]), float(end[1])), source)
+        return cls((float(first[0]), float(first[1])), (float(end[0]), float(end[1])), source)
 
     @property
     def length_px(self) -> float:

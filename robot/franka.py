@@ -311,7 +311,8 @@ class FrankaRobot:
     def finger_position(self) -> tuple[float, float, float]:
         """Where the finger-ball centre is now (from the robot state)."""
         pose = np.asarray(self.panda.get_pose(), float)
-        return tuple(float(v) for v in pose[:3, 3] + pose[:3, 2] * self.config.finger_length)
+        x, y, z = pose[:3, 3] + pose[:3, 2] * self.config.finger_length
+        return float(x), float(y), float(z)
 
     def _drag(self, plan: PushPlan) -> tuple[float, float, float] | None:
         """Stream the press–drag–lift to the impedance controller until done or e-stopped.

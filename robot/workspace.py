@@ -128,12 +128,13 @@ class PandaReach:
 
     def _chain(self, points: np.ndarray, yaw: float) -> list[np.ndarray] | None:
         """Solutions for each point in turn, each seeded from the last, so they lie on one branch."""
-        solutions, q = [], self.q_reference
+        solutions, q_near = [], self.q_reference
         for point in points:
-            q = self.solve(point, q, yaw)
+            q = self.solve(point, q_near, yaw)
             if q is None:
                 return None
             solutions.append(q)
+            q_near = q
         return solutions
 
     def check(self, points: np.ndarray, what: str) -> ReachPlan:

@@ -81,8 +81,8 @@ class FakeContext:
         self._t_start = self._panda.clock_us
         return self
 
-    def __exit__(self, *exc: object) -> bool:
-        return False
+    def __exit__(self, *exc: object) -> None:
+        return None  # exceptions propagate, as from panda-py's __exit__ (False)
 
     @property
     def time(self) -> float:
@@ -122,9 +122,7 @@ class RecordingImpedance(controllers.CartesianImpedance):
         self._panda = panda
         self.target: tuple[np.ndarray, np.ndarray] | None = None
 
-    def set_control(
-        self, position: np.ndarray, orientation: np.ndarray, q_nullspace: np.ndarray = START_POSE
-    ) -> None:
+    def set_control(self, position: Any, orientation: Any, q_nullspace: Any = START_POSE) -> None:
         super().set_control(position, orientation, q_nullspace)
         self.target = (np.array(position, float), np.array(orientation, float))
         self._panda.commands.append(Command("set_control", *self.target, tick=self._panda.context_ticks))
@@ -318,8 +316,10 @@ class FakePanda:
 # --- synthetic chessboard views with a known tool_T_cam (hand-eye calibration) -----------------
 BOARD = Chessboard(9, 6, 0.025)
 INTRINSICS = CameraIntrinsics(960, 720, 900.0, 900.0, 479.5, 359.5)
-TRUE_TOOL_T_CAM = make_pose(cv2.Rodrigues(np.array([0.03, -0.02, np.pi / 2]))[0], [0.05, -0.03, 0.04])
-BASE_T_TARGET = make_pose(cv2.Rodrigues(np.array([0.0, 0.0, 0.3]))[0], [0.45, -0.08, 0.0])
+TRUE_TOOL_T_CAM = make_pose(
+    cv2.Rodrigues(np.array([0.03, -0.02, np.pi / 2]))[0], np.array([0.05, -0.03, 0.04])
+)
+BASE_T_TARGET = make_pose(cv2.Rodrigues(np.array([0.0, 0.0, 0.3]))[0], np.array([0.45, -0.08, 0.0]))
 PIXELS_PER_METRE, MARGIN = 4000, 200
 
 

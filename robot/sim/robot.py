@@ -11,6 +11,8 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
+
 from ..protocols import Push, PushReport, RobotFault, TargetRefused
 from ..workspace import PandaReach, PushGuard, Workspace
 from .world import SimExploded, SimWorld
@@ -47,7 +49,9 @@ class SimRobot:
         try:
             self._state = "moving"
             wall, sim = time.perf_counter(), self.world.data.time
-            path = self.world.press_drag_lift(push.point[:2], push.end[:2], speed=self.drag_speed)
+            path = self.world.press_drag_lift(
+                np.array(push.point[:2]), np.array(push.end[:2]), speed=self.drag_speed
+            )
             self.world.simulate(0.2)
             self.world.check_sane()
             stopped = self.estopped()
