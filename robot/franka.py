@@ -357,7 +357,7 @@ class FrankaRobot:
         try:
             self._state = "moving"
             contact_end = None
-            approached = self._moved(
+            approached = not self._stop.is_set() and self._moved(  # an e-stop since the check: no motion
                 "moving above the operation point",
                 self.panda.move_to_pose(
                     [plan.approach_flange],

@@ -200,6 +200,20 @@ def test_e_stop_during_the_approach_reports_a_stop_before_contact():
     assert robot.push(PUSH).message == "pushed"
 
 
+def test_an_e_stop_between_the_check_and_the_motion_moves_nothing(monkeypatch):
+    robot, panda = connect()
+    plan_push = robot.plan_push
+
+    def plan_then_e_stop(push):
+        plan = plan_push(push)
+        robot.stop()  # the operator's e-stop lands right after the check passed
+        return plan
+
+    monkeypatch.setattr(robot, "plan_push", plan_then_e_stop)
+    report = robot.push(PUSH)
+    assert report.stopped and not panda.commands and robot.state() == "stopped (e-stop)"
+
+
 def test_a_move_that_returns_false_without_a_libfranka_error_is_a_clear_fault():
     robot, panda = connect(move_to_pose_result="short")
     with pytest.raises(
@@ -362,7 +376,10 @@ def test_a_press_that_would_trip_the_force_threshold_is_refused():
         FrankaConfig(stiffness_z=2000.0, press_depth=0.02)
 
 
-def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(tmp_path):
+@pytest.fixture
+def franka_engine(tmp_path):
+    """The trial engine on the FrankaRobot + stand-in, a folder camera showing the sample cloth,
+    a trial started, and a 6 cm push along x from (0.5, 0) as pixels."""
     frames = tmp_path / "camera"
     frames.mkdir()
     shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
@@ -372,25 +389,43 @@ def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(tmp_pat
     engine = TrialEngine(
         camera, robot, CONFIG.table, "franka", never_flat, sessions_root=tmp_path / "sessions"
     )
-    try:
-        engine.capture_reference()
-        trial = engine.start_trial("human")
-        start, end = project_points(
-            camera.intrinsics,
-            camera.base_T_cam,
-            np.array([[0.5, 0.0, CONFIG.table.cloth_top_z], [0.56, 0.0, CONFIG.table.cloth_top_z]]),
-        )
-        action = PixelAction(tuple(start), tuple(end), "human")
+    engine.capture_reference()
+    engine.start_trial("human")
+    z = CONFIG.table.cloth_top_z
+    start, end = project_points(
+        camera.intrinsics, camera.base_T_cam, np.array([[0.5, 0.0, z], [0.56, 0.0, z]])
+    )
+    yield engine, robot, panda, PixelAction(tuple(start), tuple(end), "human")
+    engine.close()
+
+
+def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(franka_engine):
+    engine, _, panda, action = franka_engine
+    engine.execute(action)
+    panda.at_tick[200] = panda.inject_control_error
+    with pytest.raises(RobotFault, match="reflex"):
         engine.execute(action)
-        panda.at_tick[200] = panda.inject_control_error
-        with pytest.raises(RobotFault, match="reflex"):
-            engine.execute(action)
-    finally:
-        engine.close()
-    steps = load_session(trial.folder).steps
+    steps = load_session(engine.trial.folder).steps
     pushed, faulted = steps[1], steps[2]
     assert pushed["robot"]["message"] == "pushed" and pushed["fault"] is None
     assert pushed["action"]["metres"]["distance"] == pytest.approx(0.06, abs=1e-3)
     assert pushed["robot"]["end"][0] == pytest.approx(0.56, abs=0.005)
     assert faulted["robot"] is None and "control loop stopped" in faulted["fault"]
     assert faulted["action"]["metres"]["point"][:2] == pytest.approx([0.5, 0.0], abs=1e-3)
+
+
+def test_an_e_stopped_step_is_recorded_with_where_the_finger_stopped_and_later_steps_are_refused(
+    franka_engine,
+):
+    engine, robot, panda, action = franka_engine
+    panda.at_tick[1200] = robot.stop
+    record = engine.execute(action)
+    assert "e-stop" in record["robot"]["message"]
+    stopped_at = panda.get_position() - [0, 0, CONFIG.finger_length]
+    assert record["robot"]["end"] == pytest.approx(stopped_at.tolist())
+    assert 0.5 < record["robot"]["end"][0] < 0.55  # mid-drag, not the planned 0.56
+    with pytest.raises(TargetRefused, match="e-stop"):
+        engine.execute(action)
+    assert len(load_session(engine.trial.folder).steps) == 2  # the refused one is not recorded
+    robot.reset_stop()
+    assert engine.execute(action)["robot"]["message"] == "pushed"
