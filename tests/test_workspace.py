@@ -226,3 +226,23 @@ def test_the_sim_never_commands_a_pose_outside_the_workspace_or_below_the_table(
     z = world.config.table.finger_center_z
     poses = np.array([[*start, z], [*end, z], [*start, z + LIFT], [*end, z + LIFT]])
     assert inside(poses, workspace, robot.guard.floor_z)
+
+
+def test_an_e_stop_between_the_sim_check_and_the_motion_moves_nothing(sim_world, monkeypatch):
+    from robot.sim.robot import SimRobot
+
+    world, _ = sim_world
+    robot = SimRobot(world)
+    check_push = robot.check_push
+
+    def check_then_e_stop(push):
+        check_push(push)
+        robot.stop()  # the operator's e-stop lands right after the check passed
+
+    monkeypatch.setattr(robot, "check_push", check_then_e_stop)
+    before = world.get_state()
+    try:
+        report = robot.push(Push.of((0.5, 0.0, world.config.table.finger_center_z), (1.0, 0.0), 0.05))
+    finally:
+        robot.reset_stop()
+    assert report.stopped and np.array_equal(world.get_state(), before)

@@ -47,6 +47,15 @@ class SimRobot:
         if not self._busy.acquire(blocking=False):
             raise TargetRefused("the robot is already moving: wait for the current push to finish")
         try:
+            if self.estopped():  # the e-stop came after the check: nothing moves
+                self._state = "stopped (e-stop)"
+                x, y, z = self.world.finger_position()
+                return PushReport(
+                    push.point,
+                    (float(x), float(y), float(z)),
+                    stopped=True,
+                    message="stopped by the e-stop before the finger touched the cloth",
+                )
             self._state = "moving"
             wall, sim = time.perf_counter(), self.world.data.time
             path = self.world.press_drag_lift(
