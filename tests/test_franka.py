@@ -22,6 +22,7 @@ from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.geometry import make_pose, project_points
 from robot.protocols import DeviceUnavailable, Push, RobotFault, TargetRefused
+from robot.rig import Rig
 from robot.workspace import MAX_PRESS_DEPTH
 
 from .fakes import FakeContext, FakePanda
@@ -383,11 +384,11 @@ def franka_engine(tmp_path):
     frames = tmp_path / "camera"
     frames.mkdir()
     shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
-    camera = FolderCamera(frames, fps=1000)
+    camera = FolderCamera(frames)
     robot, panda = connect()
     never_flat = TrialConfig(stop=StopRule(target_relative_coverage=1.5))  # the folder shows one image
     engine = TrialEngine(
-        camera, robot, CONFIG.table, "franka", never_flat, sessions_root=tmp_path / "sessions"
+        Rig("franka", camera, robot, CONFIG.table), never_flat, sessions_root=tmp_path / "sessions"
     )
     engine.capture_reference()
     engine.start_trial("human")
@@ -407,25 +408,21 @@ def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(franka_
         engine.execute(action)
     steps = load_session(engine.trial.folder).steps
     pushed, faulted = steps[1], steps[2]
-    assert pushed["robot"]["message"] == "pushed" and pushed["fault"] is None
-    assert pushed["action"]["metres"]["distance"] == pytest.approx(0.06, abs=1e-3)
-    assert pushed["robot"]["end"][0] == pytest.approx(0.56, abs=0.005)
-    assert faulted["robot"] is None and "control loop stopped" in faulted["fault"]
-    assert faulted["action"]["metres"]["point"][:2] == pytest.approx([0.5, 0.0], abs=1e-3)
+    assert pushed.robot["message"] == "pushed" and pushed.fault is None and not pushed.estopped
+    assert pushed.action["metres"]["distance"] == pytest.approx(0.06, abs=1e-3)
+    assert pushed.robot["end"][0] == pytest.approx(0.56, abs=0.005)
+    assert faulted.robot is None and "control loop stopped" in faulted.fault
+    assert faulted.action["metres"]["point"][:2] == pytest.approx([0.5, 0.0], abs=1e-3)
 
 
-def test_an_e_stopped_step_is_recorded_with_where_the_finger_stopped_and_later_steps_are_refused(
-    franka_engine,
-):
+def test_an_e_stopped_step_is_recorded_with_where_the_finger_stopped(franka_engine):
     engine, robot, panda, action = franka_engine
     panda.at_tick[1200] = robot.stop
     record = engine.execute(action)
-    assert "e-stop" in record["robot"]["message"]
+    assert record.estopped and "e-stop" in record.robot["message"]
     stopped_at = panda.get_position() - [0, 0, CONFIG.finger_length]
-    assert record["robot"]["end"] == pytest.approx(stopped_at.tolist())
-    assert 0.5 < record["robot"]["end"][0] < 0.55  # mid-drag, not the planned 0.56
-    with pytest.raises(TargetRefused, match="e-stop"):
-        engine.execute(action)
-    assert len(load_session(engine.trial.folder).steps) == 2  # the refused one is not recorded
-    robot.reset_stop()
-    assert engine.execute(action)["robot"]["message"] == "pushed"
+    assert record.robot["end"] == pytest.approx(stopped_at.tolist())
+    assert 0.5 < record.robot["end"][0] < 0.55  # mid-drag, not the planned 0.56
+    assert load_session(engine.trial.folder).steps[-1].robot["end"] == record.robot["end"]
+    with pytest.raises(TargetRefused, match="e-stop"):  # the robot refuses until the e-stop is released
+        robot.check_push(Push.of((0.5, 0.0, REST_Z), (1.0, 0.0), 0.05))

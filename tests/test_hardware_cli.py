@@ -10,9 +10,7 @@ import numpy as np
 import pytest
 
 import robot.franka
-from app.backends import choose_backend
 from app.calibrate import capture_views, orbit_poses
-from app.hardware import OfflineRobot
 from robot.calibration import (
     CalibrationError,
     HandEyeResult,
@@ -24,6 +22,8 @@ from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.geometry import invert_pose
 from robot.protocols import Push, TargetRefused
+from robot.recorded import OfflineRobot
+from robot.rig import RigRequest, open_rig
 
 from .fakes import BOARD, INTRINSICS, TRUE_TOOL_T_CAM, FakePanda, views
 
@@ -112,22 +112,27 @@ def calibration_file(tmp_path):
 
 def test_absent_hardware_falls_back_to_the_sim_with_one_line():
     notices = []
-    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append)
+    backend = open_rig(RigRequest("franka", "realsense", "127.0.0.1"), notices.append)
     try:
         assert backend.name == "sim"
-        assert len(notices) == 1 and "falling back to the simulated world" in notices[0]
+        assert (
+            len(notices) == 1 and "falling back to the simulated world" in notices[0]
+        )  # no calibration: no connect
     finally:
         backend.close()
 
 
 def test_an_absent_robot_with_a_valid_calibration_gives_one_line_and_the_sim(calibration_file):
     notices = []
-    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append, calibration=calibration_file)
+    backend = open_rig(
+        RigRequest("franka", "realsense", "127.0.0.1", calibration=calibration_file), notices.append
+    )
     try:
-        assert backend.name == "sim" and len(notices) == 1
+        assert backend.name == "sim" and len(notices) == 2  # the connect's progress line, then the reason
+        assert notices[0] == "connecting to the Franka at 127.0.0.1 (waiting up to 3 s)…"
         assert (
-            "no Franka reachable at 127.0.0.1" in notices[0]
-            and "falling back to the simulated world" in notices[0]
+            "no Franka reachable at 127.0.0.1" in notices[1]
+            and "falling back to the simulated world" in notices[1]
         )
     finally:
         backend.close()
@@ -143,8 +148,8 @@ def test_an_absent_camera_with_a_robot_and_a_valid_calibration_gives_one_line_an
         lambda host, timeout_s, progress: made.setdefault("panda", FakePanda(host)),
     )
     notices = []
-    backend = choose_backend(
-        "franka", "realsense", "franka.lab", notices.append, calibration=calibration_file
+    backend = open_rig(
+        RigRequest("franka", "realsense", "franka.lab", calibration=calibration_file), notices.append
     )
     try:
         assert made["panda"].hostname == "franka.lab"  # the robot was there; the camera was not
@@ -165,7 +170,7 @@ def test_a_calibration_file_with_a_non_rigid_tool_T_cam_is_refused(calibration_f
     with pytest.raises(CalibrationError, match="tool_T_cam is not a rigid transform"):
         load_calibration(bad)
     notices = []
-    backend = choose_backend("franka", "realsense", "127.0.0.1", notices.append, calibration=str(bad))
+    backend = open_rig(RigRequest("franka", "realsense", "127.0.0.1", calibration=str(bad)), notices.append)
     try:
         assert backend.name == "sim" and "not a rigid transform" in notices[0]
     finally:
@@ -198,7 +203,7 @@ def test_a_garbage_poses_file_for_calibrate_is_one_line(tmp_path):
 def test_a_recorded_camera_without_a_robot_is_offline_analysis(tmp_path):
     images, _ = views(1, 20)
     cv2.imwrite(str(tmp_path / "0.png"), images[0])
-    backend = choose_backend("sim", str(tmp_path), None, print)
+    backend = open_rig(RigRequest("sim", str(tmp_path)), print)
     assert backend.name == "recorded" and isinstance(backend.robot, OfflineRobot)
     assert backend.camera.read().image.shape == images[0].shape
     with pytest.raises(TargetRefused, match="no robot to move"):
