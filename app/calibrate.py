@@ -72,7 +72,8 @@ def capture_views(
 def report(result: HandEyeResult, intrinsics: CameraIntrinsics) -> str:
     lines = [
         f"views used: {result.views}   method: {result.method}",
-        f"intrinsics: fx {intrinsics.fx:.1f} fy {intrinsics.fy:.1f} cx {intrinsics.cx:.1f} cy {intrinsics.cy:.1f}",
+        f"intrinsics: fx {intrinsics.fx:.1f} fy {intrinsics.fy:.1f} "
+        f"cx {intrinsics.cx:.1f} cy {intrinsics.cy:.1f}",
         f"board consistency residual: {result.residual_mm:.2f} mm rms, {result.residual_deg:.2f}° max",
         f"largest rotation between poses: {result.rotation_spread_deg:.1f}°",
         "tool_T_cam:",

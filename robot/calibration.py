@@ -59,8 +59,8 @@ class Chessboard:
 
 def detect_corners(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    found, corners = cv2.findChessboardCorners(
-        grey, (board.columns, board.rows), cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    found, corners = cv2.findChessboardCorners(  # flags by keyword: the third positional is `corners`
+        grey, (board.columns, board.rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     )
     if not found:
         return None
@@ -109,7 +109,7 @@ def consistency(
     base_T_tools: list[np.ndarray], tool_T_cam: np.ndarray, cam_T_targets: list[np.ndarray]
 ) -> tuple[float, float]:
     """Spread of the (fixed) board's pose in the base frame: (rms mm, max deg)."""
-    boards = [b @ tool_T_cam @ c for b, c in zip(base_T_tools, cam_T_targets)]
+    boards = [b @ tool_T_cam @ c for b, c in zip(base_T_tools, cam_T_targets, strict=True)]
     positions = np.array([board[:3, 3] for board in boards])
     rms_mm = float(np.sqrt(np.mean(np.sum((positions - positions.mean(0)) ** 2, axis=1))) * 1e3)
     max_deg = max(rotation_angle_deg(boards[0][:3, :3].T @ board[:3, :3]) for board in boards)
@@ -156,9 +156,9 @@ def solve_hand_eye(
         alt_mm, _ = consistency(inverted, alternative, cam_T_targets)
         if alt_mm < residual_mm / 5:
             raise CalibrationError(
-                f"the robot poses look inverted: the board moves {residual_mm:.0f} mm between views as given, "
-                f"{alt_mm:.1f} mm with the poses inverted; give base_T_tool (the flange in the base frame), "
-                "not tool_T_base"
+                f"the robot poses look inverted: the board moves {residual_mm:.0f} mm between views as "
+                f"given, {alt_mm:.1f} mm with the poses inverted; give base_T_tool (the flange in the base "
+                "frame), not tool_T_base"
             )
     spread = rotation_spread_deg(base_T_tools)
     warnings = []
@@ -275,7 +275,7 @@ def calibrate_from_views(
     if intrinsics is None:
         intrinsics, _ = estimate_intrinsics(images, board)
     used_poses, targets, missed = [], [], []
-    for number, (image, pose) in enumerate(zip(images, base_T_tools)):
+    for number, (image, pose) in enumerate(zip(images, base_T_tools, strict=True)):
         corners = detect_corners(image, board)
         if corners is None:
             missed.append(number)

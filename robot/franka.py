@@ -121,15 +121,17 @@ class FrankaConfig:
         _check_range("connect_timeout_s", self.connect_timeout_s, 0.0, 60.0, "s", low_open=True)
         if len(self.home_joints) != 7:
             raise ConfigError(f"Franka config: home_joints needs 7 joint angles, got {len(self.home_joints)}")
-        for number, (q, low, high) in enumerate(
-            zip(self.home_joints, constants.JOINT_LIMITS_LOWER, constants.JOINT_LIMITS_UPPER), start=1
-        ):
+        limits = zip(
+            self.home_joints, constants.JOINT_LIMITS_LOWER, constants.JOINT_LIMITS_UPPER, strict=True
+        )
+        for number, (q, low, high) in enumerate(limits, start=1):
             _check_range(f"home_joints joint {number}", q, float(low), float(high), "rad")
         press_force = self.stiffness_z * self.press_depth
         if press_force >= self.force_thresholds[2]:
             raise ConfigError(
-                f"Franka config: the press (stiffness_z × press_depth = {press_force:g} N) reaches the z force "
-                f"threshold ({self.force_thresholds[2]:g} N): every push would trigger a reflex; press less"
+                f"Franka config: the press (stiffness_z × press_depth = {press_force:g} N) reaches the z "
+                f"force threshold ({self.force_thresholds[2]:g} N): every push would trigger a reflex; "
+                "press less"
             )
 
     @property
@@ -185,8 +187,9 @@ def connect_panda(hostname: str, timeout_s: float, progress: Callable[[str], Non
     thread.join(timeout_s)
     if thread.is_alive():
         raise DeviceUnavailable(
-            f"no Franka reachable at {hostname}: libfranka got no answer within {timeout_s:g} s; check the network "
-            "cable and address, that FCI is enabled in Desk and the brakes are open, or run without --backend franka"
+            f"no Franka reachable at {hostname}: libfranka got no answer within {timeout_s:g} s; check the "
+            "network cable and address, that FCI is enabled in Desk and the brakes are open, or run without "
+            "--backend franka"
         )
     if "error" in outcome:
         raise outcome["error"]
@@ -275,8 +278,9 @@ class FrankaRobot:
             )
         self._state = f"fault: {what} did not finish"
         return RobotFault(
-            f"{what} did not reach its goal and libfranka reported no error (panda-py stops short when the arm "
-            "is blocked or settles outside its success threshold); check the robot and the path, then recover"
+            f"{what} did not reach its goal and libfranka reported no error (panda-py stops short when the "
+            "arm is blocked or settles outside its success threshold); check the robot and the path, "
+            "then recover"
         )
 
     def _discard_error(self) -> None:

@@ -99,7 +99,7 @@ class Push:
         cls, point: Sequence[float] | np.ndarray, direction: Sequence[float] | np.ndarray, distance: float
     ) -> Push:
         """A push as requested (not shortened)."""
-        return cls(tuple(point), tuple(direction), distance, distance)  # type: ignore[arg-type]
+        return cls(tuple(point), tuple(direction), distance, distance)
 
     @property
     def end(self) -> tuple[float, float, float]:

@@ -65,7 +65,7 @@ class Workspace:
         for point in np.atleast_2d(points):
             outside = [
                 axis
-                for axis, (v, lo, hi) in enumerate(zip(point, self.lower, self.upper))
+                for axis, (v, lo, hi) in enumerate(zip(point, self.lower, self.upper, strict=True))
                 if not lo <= v <= hi
             ]
             if outside:
@@ -147,8 +147,8 @@ class PandaReach:
         for point in points:
             if all(self.solve(point, yaw=yaw) is None for yaw in self.yaws):
                 raise TargetRefused(
-                    f"{what} at ({point[0]:.3f}, {point[1]:.3f}, {point[2]:.3f}) m is out of the Panda's reach "
-                    "with the tool pointing down; choose a point nearer the middle of the workspace"
+                    f"{what} at ({point[0]:.3f}, {point[1]:.3f}, {point[2]:.3f}) m is out of the Panda's "
+                    "reach with the tool pointing down; choose a point nearer the middle of the workspace"
                 )
         raise TargetRefused(f"no single tool yaw reaches all {len(points)} {what}s; make the motion shorter")
 
@@ -187,9 +187,9 @@ class PushGuard:
         for target in targets:
             if target[2] < self.floor_z - 1e-9:
                 raise TargetRefused(
-                    f"push target at ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m is below the table: "
-                    f"the finger centre may go down to z = {self.floor_z:.3f} m (resting on the cloth at "
-                    f"{self.table.finger_center_z:.3f} m, pressed at most {MAX_PRESS_DEPTH} m)"
+                    f"push target at ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m is below the "
+                    f"table: the finger centre may go down to z = {self.floor_z:.3f} m (resting on the "
+                    f"cloth at {self.table.finger_center_z:.3f} m, pressed at most {MAX_PRESS_DEPTH} m)"
                 )
         self.workspace.check(targets, "push target")
         return self.reach.check(targets, "push target")

@@ -280,7 +280,7 @@ class FakePanda:
         orientations = [np.asarray(q, float).reshape(4) for q in orientations]
         assert len(positions) == len(orientations) >= 1
         self.log.append(("move_to_pose", np.array(positions), np.array(orientations), speed_factor))
-        self.commands += [Command("move_to_pose", p, q) for p, q in zip(positions, orientations)]
+        self.commands += [Command("move_to_pose", p, q) for p, q in zip(positions, orientations, strict=True)]
         return self._move("move_to_pose", self.move_to_pose_result, positions[-1], orientations[-1])
 
     def move_to_joint_position(

@@ -127,7 +127,7 @@ def test_the_plan_uses_the_real_panda_kinematics():
     robot, _ = connect()
     plan = robot.plan_push(PUSH)
     assert len(plan.joint_solutions) == 4
-    for q, target in zip(plan.joint_solutions, plan.targets):
+    for q, target in zip(plan.joint_solutions, plan.targets, strict=True):
         flange = panda_py.fk(q)
         assert flange[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
         assert flange[:3, 2] == pytest.approx([0, 0, -1], abs=1e-6)  # tool z points down
@@ -145,7 +145,7 @@ def test_a_push_near_the_base_turns_the_wrist_instead_of_being_refused():
     rotation = panda_py.fk(plan.joint_solutions[0])[:3, :3]
     assert rotation[:, 2] == pytest.approx([0, 0, -1], abs=1e-6)
     assert np.degrees(np.arctan2(rotation[1, 0], rotation[0, 0])) == pytest.approx(45.0, abs=1e-3)
-    for q, target in zip(plan.joint_solutions, plan.targets):
+    for q, target in zip(plan.joint_solutions, plan.targets, strict=True):
         assert panda_py.fk(q)[:3, :3] == pytest.approx(rotation, abs=1e-6)  # one yaw for the whole push
         assert panda_py.fk(q)[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
     robot.push(near_base)

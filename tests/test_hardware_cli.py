@@ -44,7 +44,7 @@ def mword(*args):
 def test_calibrate_from_a_saved_folder_writes_the_calibration_file(tmp_path):
     images, poses = views(10, 30, seed=5)
     entries = []
-    for number, (image, pose) in enumerate(zip(images, poses)):
+    for number, (image, pose) in enumerate(zip(images, poses, strict=True)):
         cv2.imwrite(str(tmp_path / f"view_{number:02d}.png"), image)
         entries.append({"image": f"view_{number:02d}.png", "base_T_tool": pose.tolist()})
     (tmp_path / "poses.json").write_text(json.dumps(entries))
