@@ -4,7 +4,7 @@ the simulated robot and on the Franka backend over its faithful panda-py stand-i
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from app.actions import ActionError, PixelAction, to_world
@@ -106,7 +106,8 @@ clicks = st.one_of(
 )
 angles = st.floats(0, 2 * np.pi)
 stretches = st.floats(5.0, 150.0)  # px: 0.8–24 cm on the table (the default stretch is 8.7 cm)
-boxes = st.tuples(st.floats(0.22, 0.35), st.floats(0.62, 0.80), st.floats(0.2, 0.35), st.floats(0.0, 0.01))
+# The box's floor reaches above the pressed contact path (finger centre 0.003–0.023 m) in many draws.
+boxes = st.tuples(st.floats(0.22, 0.35), st.floats(0.62, 0.80), st.floats(0.2, 0.35), st.floats(0.0, 0.02))
 
 
 def pixel_action(click, angle, stretch):
@@ -124,6 +125,16 @@ def inside(points, box: Workspace, floor_z: float) -> bool:
 
 
 @settings(max_examples=40, deadline=None)
+@example(  # the box floor between the pressed contact path (0.008 m) and the resting finger (0.023 m)
+    click=(320.0, 240.0),
+    angle=0.0,
+    stretch=40.0,
+    box=(0.25, 0.8, 0.35, 0.012),
+    press_depth=0.015,
+    lift=0.05,
+    drag_speed=0.1,
+    min_fraction=0.5,
+)
 @given(
     click=clicks,
     angle=angles,
