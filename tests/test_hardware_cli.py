@@ -75,7 +75,7 @@ def test_calibrate_bad_input_is_one_clear_line(tmp_path):
     assert run.returncode == 2 and "COLUMNSxROWS" in run.stderr
 
 
-def test_the_capture_loop_moves_captures_and_returns_home_on_a_recording_stand_in_for_panda(tmp_path):
+def test_the_capture_loop_moves_captures_and_returns_home_on_the_panda_stand_in(tmp_path):
     frames = tmp_path / "frames"
     frames.mkdir()
     images, _ = views(3, 20)
