@@ -139,7 +139,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         config = FrankaConfig.load(args.robot_config) if args.robot_config else FrankaConfig()
         if args.robot_host:
             config = FrankaConfig(**{**config.to_dict(), "hostname": args.robot_host})
-        camera = RealSenseCamera(depth=False)
+        camera = RealSenseCamera()
         arm = FrankaRobot(config)
         try:
             arm.home()

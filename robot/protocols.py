@@ -40,7 +40,6 @@ class Frame:
     base_T_cam: np.ndarray  # 4×4, OpenCV camera frame in the robot base frame
     timestamp: float
     index: int = 0
-    depth: np.ndarray | None = None  # (H, W) metres aligned to the colour image, where the camera has it
 
 
 @runtime_checkable

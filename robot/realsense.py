@@ -3,7 +3,8 @@
 - `query_devices()` runs before `pipeline.start()`, so a missing camera is reported in a fraction
   of a second (a bare `start()` takes ~15 s to fail).
 - Intrinsics come from the colour stream profile (Brown–Conrady coefficients are OpenCV's
-  k1, k2, p1, p2, k3); depth, when enabled, is aligned to colour and given in metres.
+  k1, k2, p1, p2, k3). Only colour is streamed: pixels map onto the table plane through the
+  calibrated pose, and no part of the product reads depth.
 - A background thread drains the pipeline and keeps the latest frame, so `read()` never returns
   a stale frame from the driver's queue.
 - A recorded `.db3` (or older `.bag`) file plays as the camera, every frame in order.
@@ -17,9 +18,12 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from perception.errors import ConfigError
 
 from .geometry import CameraIntrinsics
 from .protocols import DeviceUnavailable, Frame
@@ -33,10 +37,25 @@ def intrinsics_from_profile(profile) -> CameraIntrinsics:
                             float(raw.ppy), tuple(float(c) for c in raw.coeffs))
 
 
+@dataclass(frozen=True)
+class RealSenseConfig:
+    """The live colour stream (the D435 serves 1280×720 at 30 fps) and how long a frame may take."""
+
+    width: int = 1280
+    height: int = 720
+    fps: int = 30
+    serial: str | None = None
+    timeout_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (0 < self.width <= 4096 and 0 < self.height <= 4096 and 0 < self.fps <= 300 and self.timeout_s > 0):
+            raise ConfigError(f"RealSense: need a positive size up to 4096 px, fps up to 300 and a positive "
+                              f"timeout, got {self.width}×{self.height} at {self.fps} fps, {self.timeout_s} s")
+
+
 class RealSenseCamera:
-    def __init__(self, width: int = 1280, height: int = 720, fps: int = 30, depth: bool = True,
-                 recording: str | Path | None = None, serial: str | None = None,
-                 pose: Callable[[], np.ndarray] | None = None, timeout_s: float = 2.0) -> None:
+    def __init__(self, config: RealSenseConfig = RealSenseConfig(), recording: str | Path | None = None,
+                 pose: Callable[[], np.ndarray] | None = None) -> None:
         try:
             import pyrealsense2 as rs
         except ImportError as error:  # the wheel links libusb, which a bare machine may lack
@@ -45,19 +64,16 @@ class RealSenseCamera:
 
         self._rs = rs
         self.pose = pose
-        self.timeout_ms = int(timeout_s * 1000)
+        self.timeout_ms = int(config.timeout_s * 1000)
         context = rs.context()
         self.pipeline = None
         self.playback = None
         self._sensors: list = []  # a recording's sensors, streamed without a pipeline
         if recording is not None:
-            streams, device = self._open_recording(context, Path(recording))
+            streams = self._open_recording(context, Path(recording))
         else:
-            streams, device = self._open_camera(context, width, height, fps, depth, serial)
+            streams = self._open_camera(context, config)
         self._intrinsics = intrinsics_from_profile(next(s for s in streams if s.stream_type() == rs.stream.color))
-        has_depth = any(s.stream_type() == rs.stream.depth for s in streams)
-        self.depth_scale = device.first_depth_sensor().get_depth_scale() if has_depth else None
-        self.align = rs.align(rs.stream.color) if has_depth else None
         self._condition = threading.Condition()
         self._latest: Frame | None = None
         self._taken = -1
@@ -66,26 +82,24 @@ class RealSenseCamera:
         self._thread = threading.Thread(target=self._reader, name="realsense", daemon=True)
         self._thread.start()
 
-    def _open_camera(self, context, width: int, height: int, fps: int, depth: bool, serial: str | None):
+    def _open_camera(self, context, config: RealSenseConfig):
         rs = self._rs
         devices = context.query_devices()
         if len(devices) == 0:
             raise DeviceUnavailable("no RealSense camera is connected (query_devices() found none); plug the "
                                     "D435 into a USB 3 port, or play a recording with --camera FILE.db3")
-        config = rs.config()
-        if serial is not None:
-            config.enable_device(serial)
-        config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
-        if depth:
-            config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+        streams = rs.config()
+        if config.serial is not None:
+            streams.enable_device(config.serial)
+        streams.enable_stream(rs.stream.color, config.width, config.height, rs.format.bgr8, config.fps)
         self.source = devices[0].get_info(rs.camera_info.name)
         self.pipeline = rs.pipeline(context)
         try:
-            profile = self.pipeline.start(config)
+            profile = self.pipeline.start(streams)
         except RuntimeError as error:
             raise DeviceUnavailable(f"the RealSense pipeline did not start ({error})") from error
         self._wait_for_frames = self.pipeline.wait_for_frames
-        return list(profile.get_streams()), profile.get_device()
+        return list(profile.get_streams())
 
     def _open_recording(self, context, path: Path):
         """Plays through the device's own sensors into a syncer rather than a pipeline: a pipeline
@@ -110,7 +124,7 @@ class RealSenseCamera:
             sensor.start(syncer)
             streams.extend(profiles)
         self._wait_for_frames = syncer.wait_for_frames
-        return streams, device
+        return streams
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -130,17 +144,12 @@ class RealSenseCamera:
                                    else f"the camera stopped delivering frames ({error})")
                     self._condition.notify_all()
                 return
-            if self.align is not None:
-                frames = self.align.process(frames)
             color = frames.get_color_frame()
             if not color:
                 continue
-            depth = None
-            if self.align is not None and frames.get_depth_frame():
-                depth = np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float32) * self.depth_scale
             frame = Frame(image=np.asanyarray(color.get_data()).copy(), intrinsics=self._intrinsics,
                           base_T_cam=self.pose() if self.pose else np.eye(4), timestamp=time.time(),
-                          index=index, depth=depth)
+                          index=index)
             index += 1
             with self._condition:
                 self._latest = frame

@@ -9,7 +9,7 @@ import pytest
 
 from robot.geometry import make_pose
 from robot.protocols import Camera, DeviceUnavailable
-from robot.realsense import RealSenseCamera
+from robot.realsense import RealSenseCamera, RealSenseConfig
 
 WIDTH, HEIGHT = 64, 48
 
@@ -47,7 +47,7 @@ def test_a_recording_plays_back_through_the_real_camera_code(tmp_path):
     path = tmp_path / "cloth.db3"
     make_recording(path)
     pose = make_pose(np.diag([1.0, -1.0, -1.0]), [0.5, 0.0, 0.6])
-    camera = RealSenseCamera(recording=path, pose=lambda: pose, timeout_s=1.0)
+    camera = RealSenseCamera(RealSenseConfig(timeout_s=1.0), recording=path, pose=lambda: pose)
     try:
         assert isinstance(camera, Camera)
         intrinsics = camera.intrinsics
@@ -57,7 +57,7 @@ def test_a_recording_plays_back_through_the_real_camera_code(tmp_path):
         values = []
         for _ in range(5):
             frame = camera.read()
-            assert frame.image.shape == (HEIGHT, WIDTH, 3) and frame.depth is None
+            assert frame.image.shape == (HEIGHT, WIDTH, 3)
             assert np.array_equal(frame.base_T_cam, pose)
             values.append(int(frame.image[0, 0, 0]))
         assert values == [0, 40, 80, 120, 160]
