@@ -71,7 +71,7 @@ def open_rig(request: RigRequest = RigRequest(), notice: Callable[[str], None] =
         if request.robot == "franka":
             from .franka_rig import open_franka_rig
 
-            return open_franka_rig(request)
+            return open_franka_rig(request, notice)
         from .recorded import open_recorded_rig
 
         return open_recorded_rig(request.camera)
