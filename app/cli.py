@@ -18,8 +18,6 @@ from robot.image_files import read_image, write_image
 from .trials import TASKS
 
 
-
-
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
     if (args.hsv_lo is None) != (args.hsv_hi is None):
         raise PerceptionError("give both --hsv-lo and --hsv-hi, or neither for automatic segmentation")
@@ -65,7 +63,6 @@ def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from robot.live import LiveCamera
-
     from robot.rig import RigRequest, open_rig
 
     from .console import Console
