@@ -17,15 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
-from robot.protocols import Camera, PushReport, RobotFault, TargetRefused
+from robot.protocols import Camera, Push, PushReport, RobotFault, TargetRefused
 from robot.rig import Rig
 from robot.workspace import longest_allowed_push
 
-from .actions import ActionError, PixelAction, WorldAction, to_world
+from .actions import ActionError, PixelAction, to_world
 from .policies import Observation, Policy
 from .session import SessionWriter, StepRecord, new_session_id, now_iso
 
@@ -191,7 +189,7 @@ class TrialEngine:
             return trial
 
     def _record(
-        self, observation: Observation, started: str, action: PixelAction | None, world: WorldAction | None,
+        self, observation: Observation, started: str, action: PixelAction | None, world: Push | None,
         report: PushReport | None, fault: str | None = None,
     ) -> StepRecord:
         assert self.trial is not None and self._writer is not None
@@ -259,14 +257,11 @@ class TrialEngine:
             if action.frame_index is not None and action.frame_index != observation.frame.index:
                 raise ActionError(f"this plan was made on camera frame {action.frame_index}, the cloth has "
                                   f"changed since (frame {observation.frame.index}): plan again")
-            world = to_world(action, observation.frame, self.rig.table)
-            point, direction = np.array(world.point), np.array(world.direction)
-            distance = longest_allowed_push(self.rig.robot.check_push, point, direction, world.distance,
-                                            self.config.min_push_fraction)
-            world = dataclasses.replace(world, distance=distance)
+            requested = to_world(action, observation.frame, self.rig.table)
+            world = longest_allowed_push(self.rig.robot.check_push, requested, self.config.min_push_fraction)
             started = now_iso()
             try:
-                report = self.rig.robot.push(point, direction, world.distance)
+                report = self.rig.robot.push(world)
             except RobotFault as fault:
                 self._record(self.observe(), started, action, world, None, fault=str(fault))
                 raise

@@ -29,7 +29,7 @@ import numpy as np
 
 from perception import analyze
 from robot.geometry import pixels_to_plane
-from robot.protocols import TargetRefused
+from robot.protocols import Push, TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
 from robot.sim.oracle import MeshOracle
@@ -96,9 +96,11 @@ def main() -> None:
         delta = (end - start)[:2]
         try:
             report = robot.push(
-                np.array([start[0], start[1], config.table.finger_center_z]),
-                delta / np.linalg.norm(delta),
-                float(np.linalg.norm(delta)),
+                Push.of(
+                    (start[0], start[1], config.table.finger_center_z),
+                    delta / np.linalg.norm(delta),
+                    float(np.linalg.norm(delta)),
+                )
             )
         except TargetRefused as refusal:
             print(f"  step {step}: refused ({refusal})")
@@ -111,13 +113,17 @@ def main() -> None:
         f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
         f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall"
     )
-    print(f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  target <= 20 s")
+    print(
+        f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  target <= 20 s"
+    )
 
     world.set_state(start_state)
     oracle = MeshOracle(config)
     plans = [timed(lambda: oracle.plan(world)) for _ in range(2)]
     plan_s = statistics.median(plans)
-    print(f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {plan_s:6.2f} s wall per step")
+    print(
+        f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {plan_s:6.2f} s wall per step"
+    )
     camera.close()
 
 
