@@ -35,6 +35,7 @@ from robot.sim.camera import SimCamera
 from robot.sim.oracle import MeshOracle
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import build_task
+from robot.workspace import Workspace, longest_allowed_push
 
 
 def timed(function) -> float:
@@ -52,7 +53,8 @@ def main() -> None:
 
     build_s = timed(lambda: SimWorld())
     world = SimWorld()
-    camera, robot = SimCamera(world), SimRobot(world)
+    camera = SimCamera(world)
+    robot = SimRobot(world, Workspace(world.config.workspace_lower, world.config.workspace_upper))
     config = world.config
     print(
         f"world: {config.grid}x{config.grid} cloth, timestep {config.timestep * 1e3:.0f} ms, "
@@ -95,13 +97,12 @@ def main() -> None:
         )
         delta = (end - start)[:2]
         try:
-            report = robot.push(
-                Push.of(
-                    (start[0], start[1], config.table.finger_center_z),
-                    delta / np.linalg.norm(delta),
-                    float(np.linalg.norm(delta)),
-                )
+            requested = Push.of(
+                (start[0], start[1], config.table.finger_center_z),
+                delta / np.linalg.norm(delta),
+                float(np.linalg.norm(delta)),
             )
+            report = robot.push(longest_allowed_push(robot.check_push, requested))  # as the engine does
         except TargetRefused as refusal:
             print(f"  step {step}: refused ({refusal})")
             continue
