@@ -96,7 +96,9 @@ def normalized_improvement(coverage: float, initial: float, reference: float) ->
 
 
 class TrialEngine:
-    def __init__(self, rig: Rig, config: TrialConfig = TrialConfig(), sessions_root: Path = Path("sessions")) -> None:
+    def __init__(
+        self, rig: Rig, config: TrialConfig = TrialConfig(), sessions_root: Path = Path("sessions")
+    ) -> None:
         self.rig, self.config, self.sessions_root = rig, config, Path(sessions_root)
         self.reference_coverage: float | None = None
         self.trial: TrialState | None = None
@@ -145,8 +147,13 @@ class TrialEngine:
 
     # --- trials ------------------------------------------------------------------------------
     def start_trial(
-        self, policy: str, task: str | None = None, seed: int | None = None, out: Path | None = None,
-        pair_id: str | None = None, pair_arm: int | None = None,
+        self,
+        policy: str,
+        task: str | None = None,
+        seed: int | None = None,
+        out: Path | None = None,
+        pair_id: str | None = None,
+        pair_arm: int | None = None,
     ) -> TrialState:
         """Begin a session: (sim) measure the flat reference and load the task; record step 0."""
         with self._claim():
@@ -159,20 +166,28 @@ class TrialEngine:
                 self._capture_reference()
                 self.rig.tasks.load(task, seed)
             if self.reference_coverage is None:
-                raise ActionError("capture the flat reference first: flatten the cloth by hand, then 'Capture flat'")
+                raise ActionError(
+                    "capture the flat reference first: flatten the cloth by hand, then 'Capture flat'"
+                )
             folder = Path(out) if out is not None else self.sessions_root / new_session_id(policy)
-            writer = SessionWriter(folder, {
-                "backend": self.rig.name,
-                "camera": {"intrinsics": self.rig.camera.intrinsics.to_dict()},
-                "policy": policy,
-                "task": task,
-                "seed": seed,
-                "config": {"mword": self.config.mword.to_dict(), "stop": dataclasses.asdict(self.config.stop),
-                           "min_push_fraction": self.config.min_push_fraction},
-                "reference_coverage": self.reference_coverage,
-                "pair_id": pair_id,
-                "pair_arm": pair_arm,
-            })
+            writer = SessionWriter(
+                folder,
+                {
+                    "backend": self.rig.name,
+                    "camera": {"intrinsics": self.rig.camera.intrinsics.to_dict()},
+                    "policy": policy,
+                    "task": task,
+                    "seed": seed,
+                    "config": {
+                        "mword": self.config.mword.to_dict(),
+                        "stop": dataclasses.asdict(self.config.stop),
+                        "min_push_fraction": self.config.min_push_fraction,
+                    },
+                    "reference_coverage": self.reference_coverage,
+                    "pair_id": pair_id,
+                    "pair_arm": pair_arm,
+                },
+            )
             try:
                 observation = self.observe()
                 trial = TrialState(policy, task, seed, folder)
@@ -189,8 +204,13 @@ class TrialEngine:
             return trial
 
     def _record(
-        self, observation: Observation, started: str, action: PixelAction | None, world: Push | None,
-        report: PushReport | None, fault: str | None = None,
+        self,
+        observation: Observation,
+        started: str,
+        action: PixelAction | None,
+        world: Push | None,
+        report: PushReport | None,
+        fault: str | None = None,
     ) -> StepRecord:
         assert self.trial is not None and self._writer is not None
         step = len(self.trial.coverages)
@@ -208,11 +228,17 @@ class TrialEngine:
             coverage=coverage,
             relative_coverage=self.relative(coverage),
             normalized_improvement=normalized_improvement(coverage, initial, self.reference_coverage or 0.0),
-            action=None if action is None else {"pixels": action.to_dict(),
-                                                "metres": world.to_dict() if world else None},
-            robot=None if report is None else {
-                "message": report.message, "duration_s": report.duration_s, "sim_time_s": report.sim_time_s,
-                "start": list(report.start), "end": list(report.end),
+            action=None
+            if action is None
+            else {"pixels": action.to_dict(), "metres": world.to_dict() if world else None},
+            robot=None
+            if report is None
+            else {
+                "message": report.message,
+                "duration_s": report.duration_s,
+                "sim_time_s": report.sim_time_s,
+                "start": list(report.start),
+                "end": list(report.end),
             },
             fault=fault,
             problem=observation.problem,
@@ -255,8 +281,10 @@ class TrialEngine:
                 raise ActionError(f"the trial has stopped ({self.trial.stop_reason}); start a new one")
             observation = self.last or self.observe()
             if action.frame_index is not None and action.frame_index != observation.frame.index:
-                raise ActionError(f"this plan was made on camera frame {action.frame_index}, the cloth has "
-                                  f"changed since (frame {observation.frame.index}): plan again")
+                raise ActionError(
+                    f"this plan was made on camera frame {action.frame_index}, the cloth has "
+                    f"changed since (frame {observation.frame.index}): plan again"
+                )
             requested = to_world(action, observation.frame, self.rig.table)
             world = longest_allowed_push(self.rig.robot.check_push, requested, self.config.min_push_fraction)
             started = now_iso()
@@ -270,7 +298,9 @@ class TrialEngine:
             self._action_lock.release()
 
     def run_policy(
-        self, policy: Policy, should_continue: Callable[[], bool] = lambda: True,
+        self,
+        policy: Policy,
+        should_continue: Callable[[], bool] = lambda: True,
         on_step: Callable[[StepRecord], None] | None = None,
     ) -> str:
         """Let a policy act until the stop rule (or `should_continue` says no). Returns why it stopped.

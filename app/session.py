@@ -16,7 +16,7 @@ import math
 import os
 import secrets
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +71,9 @@ class StepRecord:
             raise SessionError(f"{where}: a step must be a JSON object")
         missing = [key for key in REQUIRED_STEP if key not in data]
         if missing:
-            raise SessionError(f"{where}: a step needs {', '.join(REQUIRED_STEP)} (missing {', '.join(missing)})")
+            raise SessionError(
+                f"{where}: a step needs {', '.join(REQUIRED_STEP)} (missing {', '.join(missing)})"
+            )
         known = {f.name for f in dataclasses.fields(cls)}
         try:
             return msgspec.convert({k: v for k, v in data.items() if k in known}, cls, strict=False)
@@ -84,15 +86,18 @@ class StepRecord:
         if not self.action or not self.action.get("pixels"):
             return None
         pixels = self.action["pixels"]
-        return (float(pixels["start"][0]), float(pixels["start"][1])), (float(pixels["end"][0]), float(pixels["end"][1]))
+        return (float(pixels["start"][0]), float(pixels["start"][1])), (
+            float(pixels["end"][0]),
+            float(pixels["end"][1]),
+        )
 
 
 def now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
 def new_session_id(prefix: str) -> str:
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     return f"{stamp}-{prefix}-{secrets.token_hex(2)}"
 
 
@@ -113,7 +118,12 @@ class SessionWriter:
         if (self.folder / STEPS).exists():
             raise SessionError(f"{self.folder} already holds a session; choose another --out folder")
         (self.folder / FRAMES).mkdir(parents=True, exist_ok=True)
-        self.header = {"format_version": FORMAT_VERSION, "id": self.folder.name, "created": now_iso(), **header}
+        self.header = {
+            "format_version": FORMAT_VERSION,
+            "id": self.folder.name,
+            "created": now_iso(),
+            **header,
+        }
         _write_atomic(self.folder / HEADER, json.dumps(self.header, indent=2))
         self._steps = open(self.folder / STEPS, "a", encoding="utf-8")
 
@@ -203,7 +213,8 @@ def load_session(folder: str | Path) -> Session:
         raise SessionError(f"{header_path}: missing fields, need {', '.join(REQUIRED_HEADER)}")
     if header["format_version"] != FORMAT_VERSION:
         raise SessionError(
-            f"{header_path}: format_version {header['format_version']} is not supported (this is {FORMAT_VERSION})"
+            f"{header_path}: format_version {header['format_version']} is not supported "
+            f"(this is {FORMAT_VERSION})"
         )
     session = Session(folder, header)
     steps_path = folder / STEPS

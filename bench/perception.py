@@ -31,8 +31,14 @@ from perception.synthetic import RidgePatch, SyntheticCloth, render
 
 TEST_IMAGES = [
     SyntheticCloth(patches=(RidgePatch(center, angle),), seed=3)
-    for center, angle in [((450, 270), 30.0), ((270, 450), 100.0), ((510, 510), 135.0), ((210, 330), 0.0),
-                          ((390, 210), 75.0), ((330, 390), 160.0)]
+    for center, angle in [
+        ((450, 270), 30.0),
+        ((270, 450), 100.0),
+        ((510, 510), 135.0),
+        ((210, 330), 0.0),
+        ((390, 210), 75.0),
+        ((330, 390), 160.0),
+    ]
 ] + [SyntheticCloth(patches=(RidgePatch((450, 270), 30, amplitude=0.15), RidgePatch((270, 450), 100)))]
 
 
@@ -44,11 +50,17 @@ def literal_mword(image: np.ndarray, config: MwordConfig) -> dict:
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32)
     grey[~mask] = grey[mask].mean()
     margin = int(round(config.margin_px))
-    valid = cv2.erode(mask.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2),
-                      borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(np.float32)
+    valid = cv2.erode(
+        mask.astype(np.uint8),
+        cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2),
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=1,
+    ).astype(np.float32)
     kernels = complex_kernels(config.gabor, 1.0)
     halo = kernels.shape[1] // 2
-    padded = cv2.copyMakeBorder(grey, halo, halo, halo, halo, cv2.BORDER_CONSTANT, value=float(grey[mask].mean()))
+    padded = cv2.copyMakeBorder(
+        grey, halo, halo, halo, halo, cv2.BORDER_CONSTANT, value=float(grey[mask].mean())
+    )
     thetas = config.gabor.thetas()
     rows, cols = config.grid
     height, width = mask.shape
@@ -76,8 +88,13 @@ def literal_mword(image: np.ndarray, config: MwordConfig) -> dict:
     for dr, dc in NEIGHBOUR_OFFSETS:
         r, c = best[0] + dr, best[1] + dc
         if (r, c) in magnitudes and np.dot(a, [dc * width / cols, dr * height / rows]) >= 0:
-            if mask[round(r * height / rows):round((r + 1) * height / rows),
-                    round(c * width / cols):round((c + 1) * width / cols)].mean() >= config.min_cloth_fraction:
+            if (
+                mask[
+                    round(r * height / rows) : round((r + 1) * height / rows),
+                    round(c * width / cols) : round((c + 1) * width / cols),
+                ].mean()
+                >= config.min_cloth_fraction
+            ):
                 options.append((magnitudes[r, c], np.dot(a, [dc * width / cols, dr * height / rows]), r, c))
     tolerance = config.operation_tie_fraction * magnitudes[best]
     lowest = min((m for m, *_ in options), default=0.0)
@@ -96,7 +113,9 @@ def median_ms(function, repeat: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--repeat", type=int, default=30)
     args = parser.parse_args()
     cv2.setNumThreads(1)
@@ -112,12 +131,17 @@ def main() -> None:
         )
         agree += same
         if not same:
-            print(f"decisions differ: fast {fast.center_block} {fast.stretch_direction} {fast.operation_block}"
-                  f" literal {literal}")
+            print(
+                f"decisions differ: fast {fast.center_block} {fast.stretch_direction} {fast.operation_block}"
+                f" literal {literal}"
+            )
     analyze(images[0], config)  # warm the kernel-spectrum cache
     fast_ms = median_ms(lambda: analyze(images[0], config), args.repeat)
     literal_ms = median_ms(lambda: literal_mword(images[0], config), max(3, args.repeat // 6))
-    print(f"frame 720x720, {config.grid[0]}x{config.grid[1]} blocks, {config.gabor.orientations} orientations, 1 core")
+    print(
+        f"frame 720x720, {config.grid[0]}x{config.grid[1]} blocks, "
+        f"{config.gabor.orientations} orientations, 1 core"
+    )
     print(f"analyze (fast)   median {fast_ms:8.2f} ms   target <= 10 ms")
     print(f"literal per-block median {literal_ms:8.2f} ms")
     print(f"speed-up {literal_ms / fast_ms:6.1f}x   target >= 10x")

@@ -24,7 +24,6 @@ import numpy as np
 
 from .errors import PerceptionError
 
-
 MAX_ORIENTATIONS = 64  # the bank is one inverse DFT per orientation: more only costs time
 MAX_KSIZE = 255
 
@@ -48,8 +47,9 @@ class GaborConfig:
 
     def __post_init__(self) -> None:
         if not 2 <= self.orientations <= MAX_ORIENTATIONS:
-            raise PerceptionError(f"Gabor orientations must be 2 to {MAX_ORIENTATIONS} (8–16 is usual), "
-                                  f"got {self.orientations}")
+            raise PerceptionError(
+                f"Gabor orientations must be 2 to {MAX_ORIENTATIONS} (8–16 is usual), got {self.orientations}"
+            )
         if not 3 <= self.ksize <= MAX_KSIZE:
             raise PerceptionError(f"Gabor ksize must be 3 to {MAX_KSIZE} pixels, got {self.ksize}")
         if self.sigma <= 0 or self.wavelength <= 0 or self.gamma <= 0:
@@ -100,7 +100,9 @@ def complex_kernels(config: GaborConfig, scale: float) -> np.ndarray:
         yr = -x * np.sin(theta) + y * np.cos(theta)
         envelope = np.exp(-(xr**2 + (config.gamma * yr) ** 2) / (2 * sigma**2))
         even = cv2.getGaborKernel((ksize, ksize), sigma, theta, wavelength, config.gamma, 0, ktype=cv2.CV_64F)
-        odd = cv2.getGaborKernel((ksize, ksize), sigma, theta, wavelength, config.gamma, np.pi / 2, ktype=cv2.CV_64F)
+        odd = cv2.getGaborKernel(
+            (ksize, ksize), sigma, theta, wavelength, config.gamma, np.pi / 2, ktype=cv2.CV_64F
+        )
         even = even - envelope * (even.sum() / envelope.sum())
         kernels[i] = (even + 1j * odd) * (2.0 / envelope.sum())
     return kernels

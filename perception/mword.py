@@ -10,20 +10,21 @@ of the block's summed response) so isotropic texture and flat cloth score ~0.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
 import cv2
 import numpy as np
 
 from .errors import NoClothError, PerceptionError
-from .strict import convert
 from .gabor import GaborConfig, orientation_amplitudes
 from .image import as_bgr
 from .operation_point import choose_operation_block
 from .segmentation import AutoSegmentation, HsvBounds, coverage, segment_cloth
+from .strict import convert
 
 MIN_BLOCK_PX = 8
+OperationRule = Literal["neighbour", "centre-fallback", "none"]
 MAX_GRID = 64  # blocks per side; more would leave blocks of a few pixels on any camera here
 
 
@@ -80,8 +81,10 @@ class MwordConfig:
     def __post_init__(self) -> None:
         rows, cols = self.grid
         if not (3 <= rows <= MAX_GRID and 3 <= cols <= MAX_GRID):
-            raise PerceptionError(f"the block grid must be 3×3 to {MAX_GRID}×{MAX_GRID} blocks (3×3 to have "
-                                  f"neighbours), got {rows}×{cols}")
+            raise PerceptionError(
+                f"the block grid must be 3×3 to {MAX_GRID}×{MAX_GRID} blocks (3×3 to have "
+                f"neighbours), got {rows}×{cols}"
+            )
 
     @property
     def margin_px(self) -> float:
@@ -109,7 +112,7 @@ class MwordResult:
     stretch_direction: tuple[float, float]
     operation_block: tuple[int, int]
     operation_point: tuple[float, float] | None
-    operation_rule: Literal["neighbour", "centre-fallback", "none"]
+    operation_rule: OperationRule
     stretch_distance_px: float
     image_size: tuple[int, int]
     grid: tuple[int, int]
@@ -179,7 +182,11 @@ def _check_size(shape: tuple[int, int], config: MwordConfig) -> None:
 
 
 def block_directions(
-    strengths: np.ndarray, thetas: np.ndarray, centers_u: np.ndarray, centers_v: np.ndarray, com: tuple[float, float]
+    strengths: np.ndarray,
+    thetas: np.ndarray,
+    centers_u: np.ndarray,
+    centers_v: np.ndarray,
+    com: tuple[float, float],
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-block magnitude and outward unit direction from (rows, cols, n) summed responses.
 
@@ -221,10 +228,10 @@ def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordRe
     fill = float(small_grey[small_mask].mean()) if small_mask.any() else float(grey[mask].mean())
     small_grey[~small_mask] = fill
     margin = int(round(config.margin_px * scale))
-    valid = small_mask.astype(np.uint8)
+    valid = np.asarray(small_mask, np.uint8)
     if margin > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
-        valid = cv2.erode(valid, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+        valid = np.asarray(cv2.erode(valid, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1), np.uint8)
 
     amplitudes = orientation_amplitudes(small_grey, gabor, scale, fill)
     amplitudes *= valid[None].astype(np.float32)
@@ -251,6 +258,7 @@ def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordRe
         config.min_cloth_fraction,
         config.operation_tie_fraction * peak,
     )
+    rule: OperationRule
     if peak <= 0:
         operation_block, rule, point = center_block, "none", None
     else:

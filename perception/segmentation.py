@@ -72,7 +72,7 @@ def _threshold_hsv(hsv: np.ndarray, bounds: HsvBounds) -> np.ndarray:
         return cv2.inRange(hsv, lo, hi) > 0
     upper = cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], np.uint8))
     lower = cv2.inRange(hsv, np.array([0, lo[1], lo[2]], np.uint8), hi)
-    return (upper | lower) > 0
+    return (np.asarray(upper) > 0) | (np.asarray(lower) > 0)
 
 
 def _threshold_auto(hsv: np.ndarray, auto: AutoSegmentation) -> np.ndarray:
@@ -113,4 +113,4 @@ def parse_hsv(text: str) -> tuple[int, int, int]:
         raise PerceptionError(f"HSV value {text!r} must be three integers H,S,V, e.g. 0,80,40") from None
     if len(values) != 3:
         raise PerceptionError(f"HSV value {text!r} must be three integers H,S,V, e.g. 0,80,40")
-    return values  # type: ignore[return-value]
+    return values[0], values[1], values[2]

@@ -37,8 +37,10 @@ def _check_keys(data: Any, cls: type, path: str) -> None:
     known = [f.name for f in dataclasses.fields(cls) if f.init]
     unknown = sorted(str(key) for key in data if key not in known)
     if unknown:
-        raise ConfigError(f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} at {path}; "
-                          f"known keys: {', '.join(known)}")
+        raise ConfigError(
+            f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} at {path}; "
+            f"known keys: {', '.join(known)}"
+        )
     for name, value in data.items():
         for nested in _dataclass_in(hints[name]):
             _check_keys(value, nested, f"{path}.{name}")

@@ -37,19 +37,27 @@ class FolderCameraConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.fps <= 1000 or not 1 <= self.assumed_fovy_deg <= 170:
-            raise ConfigError(f"folder camera: fps must be in (0, 1000] and the field of view 1–170°, got "
-                              f"fps={self.fps}, assumed_fovy_deg={self.assumed_fovy_deg}")
+            raise ConfigError(
+                f"folder camera: fps must be in (0, 1000] and the field of view 1–170°, got "
+                f"fps={self.fps}, assumed_fovy_deg={self.assumed_fovy_deg}"
+            )
 
 
 class FolderCamera:
-    def __init__(self, folder: str | Path, config: FolderCameraConfig = FolderCameraConfig(),
-                 base_T_cam: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        folder: str | Path,
+        config: FolderCameraConfig = FolderCameraConfig(),
+        base_T_cam: np.ndarray | None = None,
+    ) -> None:
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise DeviceUnavailable(f"camera folder {self.folder} does not exist")
         self.paths = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.paths:
-            raise DeviceUnavailable(f"camera folder {self.folder} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+            raise DeviceUnavailable(
+                f"camera folder {self.folder} holds no images ({', '.join(IMAGE_SUFFIXES)})"
+            )
         self.config = config
         self.period = 1.0 / config.fps
         self._cache = [self._load(p) for p in self.paths] if config.preload else None
@@ -94,8 +102,13 @@ class FolderCamera:
         index = self._next
         self._next += 1
         image = self._cache[index] if self._cache is not None else self._load(self.paths[index])
-        return Frame(image=image, intrinsics=self._intrinsics, base_T_cam=self.base_T_cam,
-                     timestamp=time.time(), index=index)
+        return Frame(
+            image=image,
+            intrinsics=self._intrinsics,
+            base_T_cam=self.base_T_cam,
+            timestamp=time.time(),
+            index=index,
+        )
 
     def close(self) -> None:
         self._cache = None

@@ -27,9 +27,13 @@ def open_franka_rig(request: RigRequest, notice: Callable[[str], None] = print) 
     if request.robot_host:
         config = dataclasses.replace(config, hostname=request.robot_host)
     try:
-        _, tool_T_cam = load_calibration(Path(request.calibration) if request.calibration else DEFAULT_CALIBRATION)
+        _, tool_T_cam = load_calibration(
+            Path(request.calibration) if request.calibration else DEFAULT_CALIBRATION
+        )
     except CalibrationError as error:
-        raise DeviceUnavailable(f"no usable hand-eye calibration ({error}); run `mword calibrate` first") from None
+        raise DeviceUnavailable(
+            f"no usable hand-eye calibration ({error}); run `mword calibrate` first"
+        ) from None
     arm = FrankaRobot(config, progress=notice)  # "connecting … (waiting up to N s)" before the wait
     table = config.table
     try:

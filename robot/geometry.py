@@ -11,13 +11,14 @@ then sits one radius above that point. Depth is only ever a check.
 
 from __future__ import annotations
 
-from perception.errors import MwordError
-from perception.strict import convert
 from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
 import numpy as np
+
+from perception.errors import MwordError
+from perception.strict import convert
 
 
 class GeometryError(MwordError, ValueError):
@@ -51,13 +52,22 @@ class CameraIntrinsics:
         return np.array(self.distortion, float) if self.distortion else np.zeros(5)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
-                "cx": self.cx, "cy": self.cy, "distortion": list(self.distortion)}
+        return {
+            "width": self.width,
+            "height": self.height,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "distortion": list(self.distortion),
+        }
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0 or not (self.fx > 0 and self.fy > 0):
-            raise GeometryError(f"camera intrinsics need a positive image size and focal length, got "
-                                f"{self.width}×{self.height} px, fx={self.fx} fy={self.fy}")
+            raise GeometryError(
+                f"camera intrinsics need a positive image size and focal length, got "
+                f"{self.width}×{self.height} px, fx={self.fx} fy={self.fy}"
+            )
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "camera intrinsics") -> CameraIntrinsics:
@@ -100,7 +110,9 @@ def pixels_to_plane(
         raise GeometryError("a pixel's ray is parallel to the table plane: the camera must look at the table")
     distance = (plane_z - origin[2]) / vertical
     if np.any(distance <= 0):
-        raise GeometryError("the table plane is behind the camera for some pixel: check base_T_cam and plane height")
+        raise GeometryError(
+            "the table plane is behind the camera for some pixel: check base_T_cam and plane height"
+        )
     return origin + rays * distance[:, None]
 
 
@@ -109,7 +121,11 @@ def project_points(intrinsics: CameraIntrinsics, base_T_cam: np.ndarray, points:
     cam_T_base = invert_pose(base_T_cam)
     rvec, _ = cv2.Rodrigues(cam_T_base[:3, :3])
     pixels, _ = cv2.projectPoints(
-        np.asarray(points, float).reshape(-1, 1, 3), rvec, cam_T_base[:3, 3], intrinsics.K, intrinsics.dist_coeffs
+        np.asarray(points, float).reshape(-1, 1, 3),
+        rvec,
+        cam_T_base[:3, 3],
+        intrinsics.K,
+        intrinsics.dist_coeffs,
     )
     return pixels.reshape(-1, 2)
 
@@ -138,12 +154,11 @@ def quaternion_xyzw(rotation: np.ndarray) -> np.ndarray:
     trace = np.trace(m)
     if trace > 0:
         s = 2.0 * np.sqrt(trace + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
     else:
         i = int(np.argmax(np.diag(m)))
         j, k = (i + 1) % 3, (i + 2) % 3
         s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q = np.array([0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s])
         q[i], q[j], q[k] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
-    q = np.array(q)
     return q / np.linalg.norm(q)

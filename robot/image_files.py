@@ -27,8 +27,10 @@ class ImageFileError(MwordError, ValueError):
 
 
 def _too_large(where: str, declared: str) -> ImageFileError:
-    return ImageFileError(f"{where}: declares {declared} pixels, more than the {MAX_PIXELS:,} this reads; "
-                          "downscale the image first")
+    return ImageFileError(
+        f"{where}: declares {declared} pixels, more than the {MAX_PIXELS:,} this reads; "
+        "downscale the image first"
+    )
 
 
 def declared_size(data: bytes, where: str) -> tuple[int, int]:
@@ -67,8 +69,10 @@ def read_image(path: str | Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarra
 
 def encode_image(image: np.ndarray, suffix: str, where: str) -> bytes:
     if suffix.lower() not in WRITABLE_SUFFIXES:
-        raise ImageFileError(f"{where}: cannot write a {suffix or 'suffix-less'} image; end the name with "
-                             f"{', '.join(WRITABLE_SUFFIXES)}")
+        raise ImageFileError(
+            f"{where}: cannot write a {suffix or 'suffix-less'} image; end the name with "
+            f"{', '.join(WRITABLE_SUFFIXES)}"
+        )
     ok, encoded = cv2.imencode(suffix, image)
     if not ok:
         raise ImageFileError(f"{where}: could not encode the image as {suffix}")

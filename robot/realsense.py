@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,8 +34,15 @@ RECORDING_SUFFIXES = (".db3", ".bag")
 
 def intrinsics_from_profile(profile) -> CameraIntrinsics:
     raw = profile.as_video_stream_profile().get_intrinsics()
-    return CameraIntrinsics(int(raw.width), int(raw.height), float(raw.fx), float(raw.fy), float(raw.ppx),
-                            float(raw.ppy), tuple(float(c) for c in raw.coeffs))
+    return CameraIntrinsics(
+        int(raw.width),
+        int(raw.height),
+        float(raw.fx),
+        float(raw.fy),
+        float(raw.ppx),
+        float(raw.ppy),
+        tuple(float(c) for c in raw.coeffs),
+    )
 
 
 @dataclass(frozen=True)
@@ -48,32 +56,44 @@ class RealSenseConfig:
     timeout_s: float = 2.0
 
     def __post_init__(self) -> None:
-        if not (0 < self.width <= 4096 and 0 < self.height <= 4096 and 0 < self.fps <= 300 and self.timeout_s > 0):
-            raise ConfigError(f"RealSense: need a positive size up to 4096 px, fps up to 300 and a positive "
-                              f"timeout, got {self.width}×{self.height} at {self.fps} fps, {self.timeout_s} s")
+        if not (
+            0 < self.width <= 4096 and 0 < self.height <= 4096 and 0 < self.fps <= 300 and self.timeout_s > 0
+        ):
+            raise ConfigError(
+                f"RealSense: need a positive size up to 4096 px, fps up to 300 and a positive "
+                f"timeout, got {self.width}×{self.height} at {self.fps} fps, {self.timeout_s} s"
+            )
 
 
 class RealSenseCamera:
-    def __init__(self, config: RealSenseConfig = RealSenseConfig(), recording: str | Path | None = None,
-                 pose: Callable[[], np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        config: RealSenseConfig = RealSenseConfig(),
+        recording: str | Path | None = None,
+        pose: Callable[[], np.ndarray] | None = None,
+    ) -> None:
         try:
             import pyrealsense2 as rs
         except ImportError as error:  # the wheel links libusb, which a bare machine may lack
-            raise DeviceUnavailable(f"pyrealsense2 cannot load ({error}); install libusb "
-                                    "(apt-get install libusb-1.0-0) or run .ci/setup") from error
+            raise DeviceUnavailable(
+                f"pyrealsense2 cannot load ({error}); install libusb "
+                "(apt-get install libusb-1.0-0) or run .ci/setup"
+            ) from error
 
         self._rs = rs
         self.pose = pose
         self.timeout_ms = int(config.timeout_s * 1000)
         context = rs.context()
-        self.pipeline = None
-        self.playback = None
+        self.pipeline: Any = None
+        self.playback: Any = None
         self._sensors: list = []  # a recording's sensors, streamed without a pipeline
         if recording is not None:
             streams = self._open_recording(context, Path(recording))
         else:
             streams = self._open_camera(context, config)
-        self._intrinsics = intrinsics_from_profile(next(s for s in streams if s.stream_type() == rs.stream.color))
+        self._intrinsics = intrinsics_from_profile(
+            next(s for s in streams if s.stream_type() == rs.stream.color)
+        )
         self._condition = threading.Condition()
         self._latest: Frame | None = None
         self._taken = -1
@@ -86,19 +106,21 @@ class RealSenseCamera:
         rs = self._rs
         devices = context.query_devices()
         if len(devices) == 0:
-            raise DeviceUnavailable("no RealSense camera is connected (query_devices() found none); plug the "
-                                    "D435 into a USB 3 port, or play a recording with --camera FILE.db3")
+            raise DeviceUnavailable(
+                "no RealSense camera is connected (query_devices() found none); plug the "
+                "D435 into a USB 3 port, or play a recording with --camera FILE.db3"
+            )
         streams = rs.config()
         if config.serial is not None:
             streams.enable_device(config.serial)
         streams.enable_stream(rs.stream.color, config.width, config.height, rs.format.bgr8, config.fps)
         self.source = devices[0].get_info(rs.camera_info.name)
-        self.pipeline = rs.pipeline(context)
+        pipeline = self.pipeline = rs.pipeline(context)
         try:
-            profile = self.pipeline.start(streams)
+            profile = pipeline.start(streams)
         except RuntimeError as error:
             raise DeviceUnavailable(f"the RealSense pipeline did not start ({error})") from error
-        self._wait_for_frames = self.pipeline.wait_for_frames
+        self._wait_for_frames = pipeline.wait_for_frames
         return list(profile.get_streams())
 
     def _open_recording(self, context, path: Path):
@@ -107,14 +129,16 @@ class RealSenseCamera:
         effect are dropped (frame 0 was lost in 9 of 20 playbacks that way)."""
         rs = self._rs
         if not path.is_file() or path.suffix.lower() not in RECORDING_SUFFIXES:
-            raise DeviceUnavailable(f"{path}: not a RealSense recording ({', '.join(RECORDING_SUFFIXES)} file)")
+            raise DeviceUnavailable(
+                f"{path}: not a RealSense recording ({', '.join(RECORDING_SUFFIXES)} file)"
+            )
         try:
             device = context.load_device(str(path))
         except RuntimeError as error:
             raise DeviceUnavailable(f"{path}: the recording cannot be read ({error})") from error
         self.source = str(path)
-        self.playback = device.as_playback()
-        self.playback.set_real_time(False)  # deliver every recorded frame, in order, as fast as it is read
+        playback = self.playback = device.as_playback()
+        playback.set_real_time(False)  # deliver every recorded frame, in order, as fast as it is read
         syncer = rs.syncer()
         self._sensors = list(device.query_sensors())
         streams = []
@@ -136,39 +160,55 @@ class RealSenseCamera:
             try:
                 frames = self._wait_for_frames(self.timeout_ms)
             except RuntimeError as error:
-                if self._running and self.playback is not None and \
-                        self.playback.current_status() != self._rs.playback_status.stopped:
+                if (
+                    self._running
+                    and self.playback is not None
+                    and self.playback.current_status() != self._rs.playback_status.stopped
+                ):
                     continue  # a busy machine can take longer than the timeout to play the next frame
                 with self._condition:
-                    self._ended = ("the recording has ended" if self.playback is not None
-                                   else f"the camera stopped delivering frames ({error})")
+                    self._ended = (
+                        "the recording has ended"
+                        if self.playback is not None
+                        else f"the camera stopped delivering frames ({error})"
+                    )
                     self._condition.notify_all()
                 return
             color = frames.get_color_frame()
             if not color:
                 continue
-            frame = Frame(image=np.asanyarray(color.get_data()).copy(), intrinsics=self._intrinsics,
-                          base_T_cam=self.pose() if self.pose else np.eye(4), timestamp=time.time(),
-                          index=index)
+            frame = Frame(
+                image=np.asanyarray(color.get_data()).copy(),
+                intrinsics=self._intrinsics,
+                base_T_cam=self.pose() if self.pose else np.eye(4),
+                timestamp=time.time(),
+                index=index,
+            )
             index += 1
             with self._condition:
                 self._latest = frame
                 self._condition.notify_all()
             if self.playback is not None:  # a recording is read at the pace it is consumed
+                played = frame.index
                 with self._condition:
-                    self._condition.wait_for(lambda: self._taken >= frame.index or not self._running)
+                    self._condition.wait_for(lambda: self._taken >= played or not self._running)
 
     def read(self) -> Frame:
         """The newest frame not yet returned (blocking until it arrives)."""
         with self._condition:
             ready = self._condition.wait_for(
-                lambda: (self._latest is not None and self._latest.index > self._taken) or self._ended is not None,
-                timeout=self.timeout_ms / 1000 + 1)
+                lambda: (
+                    (self._latest is not None and self._latest.index > self._taken) or self._ended is not None
+                ),
+                timeout=self.timeout_ms / 1000 + 1,
+            )
             if self._latest is not None and self._latest.index > self._taken:
                 self._taken = self._latest.index
                 self._condition.notify_all()
                 return self._latest
-            raise DeviceUnavailable(self._ended or ("no frame from the RealSense" if not ready else "no frame"))
+            raise DeviceUnavailable(
+                self._ended or ("no frame from the RealSense" if not ready else "no frame")
+            )
 
     def close(self) -> None:
         self._running = False

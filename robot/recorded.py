@@ -11,8 +11,10 @@ from .protocols import Camera, DeviceUnavailable, PushReport, TargetRefused
 from .realsense import RECORDING_SUFFIXES, RealSenseCamera
 from .rig import Rig
 
-OFFLINE = ("this console plays recorded camera data: there is no robot to move "
-           "(start it with --backend franka to act)")
+OFFLINE = (
+    "this console plays recorded camera data: there is no robot to move "
+    "(start it with --backend franka to act)"
+)
 
 
 class OfflineRobot:
@@ -48,8 +50,9 @@ def recorded_camera(path: Path) -> Camera:
         return FolderCamera(path)
     if path.suffix.lower() in RECORDING_SUFFIXES:
         return RealSenseCamera(recording=path)
-    raise DeviceUnavailable(f"--camera {path}: give a folder of images or a RealSense recording "
-                            f"({', '.join(RECORDING_SUFFIXES)})")
+    raise DeviceUnavailable(
+        f"--camera {path}: give a folder of images or a RealSense recording ({', '.join(RECORDING_SUFFIXES)})"
+    )
 
 
 def open_recorded_rig(camera: str) -> Rig:

@@ -62,8 +62,9 @@ def test_hostile_files_and_values_give_one_line_not_a_crash_or_a_hang(tmp_path):
     with open(odd, "wb") as handle:
         handle.write(SAMPLE.read_bytes())
     overlay = os.fsencode(str(tmp_path)) + b"/overlay-\xff.png"
-    run = subprocess.run([sys.executable, "-m", "app.cli", "analyze", odd, "--overlay", overlay],
-                         capture_output=True, cwd=ROOT)
+    run = subprocess.run(
+        [sys.executable, "-m", "app.cli", "analyze", odd, "--overlay", overlay], capture_output=True, cwd=ROOT
+    )
     assert run.returncode == 0, run.stderr
     assert os.path.getsize(overlay) > 1000
 
@@ -71,8 +72,12 @@ def test_hostile_files_and_values_give_one_line_not_a_crash_or_a_hang(tmp_path):
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
     bomb = tmp_path / "bomb.png"
-    bomb.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
-                     + chunk(b"IDAT", zlib.compress(b"\x00" * 1000)) + chunk(b"IEND", b""))
+    bomb.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b"\x00" * 1000))
+        + chunk(b"IEND", b"")
+    )
     cases = [
         ((str(bomb),), "pixels, more than the 50,000,000 this reads"),
         ((str(SAMPLE), "--orientations", "20000"), "orientations must be 2 to 64"),

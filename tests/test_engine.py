@@ -104,8 +104,11 @@ def test_a_push_leaving_the_workspace_is_shortened_to_its_edge_or_refused_if_con
     frame = engine.last.frame
     table = engine.rig.table
     finger_z = table.finger_center_z
-    start, end = project_points(frame.intrinsics, frame.base_T_cam,
-                                np.array([[0.31, 0.0, table.cloth_top_z], [0.21, 0.0, table.cloth_top_z]]))
+    start, end = project_points(
+        frame.intrinsics,
+        frame.base_T_cam,
+        np.array([[0.31, 0.0, table.cloth_top_z], [0.21, 0.0, table.cloth_top_z]]),
+    )
     toward_the_base = PixelAction(tuple(start), tuple(end), "human")  # 0.10 m, the box ends at x = 0.25
     engine.config = dataclasses.replace(engine.config, min_push_fraction=1.0)
     with pytest.raises(TargetRefused, match="outside the workspace"):
@@ -206,7 +209,9 @@ def test_the_outcome_is_written_at_the_stop_rule_and_on_close(engine):
     trial = engine.start_trial("random", "easy", 0)
     engine.run_policy(policy(engine, "random", seed=0))
     outcome = load_session(trial.folder).outcome
-    assert outcome["steps"] == 1 and outcome["stop_reason"].startswith(("step limit", "flat", "random could not"))
+    assert outcome["steps"] == 1 and outcome["stop_reason"].startswith(
+        ("step limit", "flat", "random could not")
+    )
     assert outcome["final_coverage"] == load_session(trial.folder).coverages[-1]
     engine.config = TrialConfig()
     open_trial = engine.start_trial("human", "easy", 0)

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,7 +13,6 @@ from robot.geometry import (
     pixels_to_plane,
     project_points,
 )
-import cv2
 
 D435_LIKE = CameraIntrinsics(1280, 720, 910.0, 908.0, 641.5, 362.3, (0.08, -0.15, 0.001, -0.0005, 0.05))
 
@@ -36,8 +36,11 @@ def test_fovy_gives_the_focal_length():
 
 @settings(max_examples=60, deadline=None)
 @given(
-    st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-np.pi, np.pi),
-    st.floats(0.4, 1.0), st.floats(0.0, 0.05),
+    st.floats(-0.3, 0.3),
+    st.floats(-0.3, 0.3),
+    st.floats(-np.pi, np.pi),
+    st.floats(0.4, 1.0),
+    st.floats(0.0, 0.05),
 )
 def test_pixel_to_table_to_pixel_round_trip_with_distortion_and_tilt(tilt_x, tilt_y, yaw, height, plane_z):
     rotation, _ = cv2.Rodrigues(np.array([tilt_x, tilt_y, yaw]))

@@ -78,10 +78,14 @@ def test_operation_point_is_an_outer_neighbour_of_the_centre_block():
 def test_stretch_distance_fixed_and_scaled_by_magnitude():
     image = render(SyntheticCloth(patches=(RidgePatch((450, 270), 30),)))
     assert analyze(image, MwordConfig(stretch=StretchConfig(fixed_px=77))).stretch_distance_px == 77
-    scaled = MwordConfig(stretch=StretchConfig(mode="magnitude", min_px=40, max_px=160, full_scale_magnitude=1e6))
+    scaled = MwordConfig(
+        stretch=StretchConfig(mode="magnitude", min_px=40, max_px=160, full_scale_magnitude=1e6)
+    )
     distance = analyze(image, scaled).stretch_distance_px
     assert 40 < distance < 41
-    saturated = MwordConfig(stretch=StretchConfig(mode="magnitude", min_px=40, max_px=160, full_scale_magnitude=1))
+    saturated = MwordConfig(
+        stretch=StretchConfig(mode="magnitude", min_px=40, max_px=160, full_scale_magnitude=1)
+    )
     assert analyze(image, saturated).stretch_distance_px == 160
     result = analyze(image)
     end = np.add(result.operation_point, np.multiply(result.stretch_direction, result.stretch_distance_px))
@@ -89,7 +93,9 @@ def test_stretch_distance_fixed_and_scaled_by_magnitude():
 
 
 def test_non_square_images_and_other_grids():
-    spec = SyntheticCloth(size=(480, 800), cloth_box=(150, 60, 650, 420), patches=(RidgePatch((500, 150), 60),))
+    spec = SyntheticCloth(
+        size=(480, 800), cloth_box=(150, 60, 650, 420), patches=(RidgePatch((500, 150), 60),)
+    )
     result = analyze(render(spec), MwordConfig(grid=(8, 10)))
     assert result.magnitude.shape == (8, 10)
     assert result.center_block == block_of((500, 150), (480, 800), (8, 10))
@@ -98,8 +104,17 @@ def test_non_square_images_and_other_grids():
 def test_to_dict_is_json_safe_and_has_the_contract_fields():
     result = analyze(render(SyntheticCloth(patches=(RidgePatch((450, 270), 30),))))
     data = json.loads(json.dumps(result.to_dict()))
-    for key in ["mask", "coverage", "com", "magnitude", "direction", "center_block", "stretch_direction",
-                "operation_point", "stretch_distance_px"]:
+    for key in [
+        "mask",
+        "coverage",
+        "com",
+        "magnitude",
+        "direction",
+        "center_block",
+        "stretch_direction",
+        "operation_point",
+        "stretch_distance_px",
+    ]:
         assert key in data
     assert np.array(data["mask"]).shape == (720, 720)
     assert np.array(data["direction"]).shape == (12, 12, 2)
@@ -107,7 +122,9 @@ def test_to_dict_is_json_safe_and_has_the_contract_fields():
 
 
 def test_config_round_trips_through_a_dict():
-    config = MwordConfig(grid=(10, 10), gabor=GaborConfig(orientations=12), stretch=StretchConfig(mode="magnitude"))
+    config = MwordConfig(
+        grid=(10, 10), gabor=GaborConfig(orientations=12), stretch=StretchConfig(mode="magnitude")
+    )
     assert MwordConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
     with pytest.raises(ConfigError, match="unknown key grdi at \\$"):
         MwordConfig.from_dict({"grdi": [3, 3]})
@@ -143,7 +160,11 @@ def test_rgba_images_are_analysed_like_their_bgr():
 
 @pytest.mark.parametrize(
     "kwargs,message",
-    [({"orientations": 1}, "orientations"), ({"sigma": 0}, "positive"), ({"min_analysis_wavelength_px": 1}, "alias")],
+    [
+        ({"orientations": 1}, "orientations"),
+        ({"sigma": 0}, "positive"),
+        ({"min_analysis_wavelength_px": 1}, "alias"),
+    ],
 )
 def test_bad_gabor_parameters_are_refused(kwargs, message):
     with pytest.raises(PerceptionError, match=message):

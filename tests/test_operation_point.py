@@ -68,7 +68,9 @@ def test_near_ties_are_broken_by_outward_alignment():
     magnitude[0, 2], magnitude[2, 2] = 0.50, 0.51
     outward = (1.0, 0.2)  # (2, 2) is the more outward of the two
     assert choose_operation_block(magnitude, (1, 1), outward, (10, 10), np.ones((3, 3))) == (0, 2)
-    assert choose_operation_block(magnitude, (1, 1), outward, (10, 10), np.ones((3, 3)), tie_tolerance=0.02) == (2, 2)
+    assert choose_operation_block(
+        magnitude, (1, 1), outward, (10, 10), np.ones((3, 3)), tie_tolerance=0.02
+    ) == (2, 2)
 
 
 def test_ties_prefer_the_most_outward_neighbour():

@@ -57,8 +57,11 @@ def test_all_cloth_close_up_is_full_coverage():
 
 @pytest.mark.parametrize(
     "lo,hi,message",
-    [((0, 0, 0, 0), (1, 1, 1), "three values"), ((200, 0, 0), (179, 255, 255), "out of range"),
-     ((0, 200, 0), (179, 100, 255), "must not exceed")],
+    [
+        ((0, 0, 0, 0), (1, 1, 1), "three values"),
+        ((200, 0, 0), (179, 255, 255), "out of range"),
+        ((0, 200, 0), (179, 100, 255), "must not exceed"),
+    ],
 )
 def test_bad_hsv_bounds_are_refused(lo, hi, message):
     with pytest.raises(PerceptionError, match=message):
