@@ -29,7 +29,8 @@ class SimRobot:
         drag_speed: float = 0.25,
     ) -> None:
         self.world = world
-        self.guard = PushGuard(workspace or Workspace(), world.config.table, reach or PandaReach(), LIFT)
+        box = workspace or Workspace(world.config.workspace_lower, world.config.workspace_upper)
+        self.guard = PushGuard(box, world.config.table, reach or PandaReach(), LIFT)
         self.drag_speed = drag_speed
         self._state = "idle"
         self._busy = threading.Lock()

@@ -1,0 +1,57 @@
+"""The mesh oracle: a reference for what pushing can achieve, not a perception method.
+
+It knows the simulated mesh (through the rig's world, the one seam by which a policy may see more
+than the camera) and picks, by simulated lookahead, the best of a few candidate pushes toward the
+flat shape (`robot.sim.oracle.MeshOracle`). Its push is handed back as pixels on the frame it was
+planned on, so it flows through the same geometry, safety checks and session record as mWORD's and
+a human's. On hardware there is no mesh: choosing it there is a ConfigError.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.errors import ConfigError
+from robot.geometry import project_points
+from robot.protocols import Push, TargetRefused
+from robot.rig import Rig
+
+from ..actions import ActionError, PixelAction
+from .base import Observation, PolicyContext
+
+
+class OraclePolicy:
+    name = "oracle"
+
+    def __init__(self, context: PolicyContext) -> None:
+        from robot.sim.oracle import MeshOracle
+
+        if context.rig is None or context.rig.world is None:
+            raise ConfigError("the oracle policy knows the simulated mesh: it runs on the simulated world only")
+        self.rig: Rig = context.rig
+        self.world = context.rig.world
+        self.planner = MeshOracle(self.world.config)
+
+    def _allowed(self, start: np.ndarray, end: np.ndarray) -> bool:
+        """Only pushes the robot takes whole: the lookahead simulated the full length."""
+        delta = np.asarray(end, float) - np.asarray(start, float)
+        point = (float(start[0]), float(start[1]), self.rig.table.finger_center_z)
+        try:
+            self.rig.robot.check_push(Push.of(point, delta, float(np.linalg.norm(delta))))
+        except TargetRefused:
+            return False
+        return True
+
+    def decide(self, observation: Observation) -> PixelAction:
+        try:
+            start, end = self.planner.plan(self.world, self._allowed)
+        except TargetRefused as error:
+            raise ActionError(str(error)) from None
+        frame, z = observation.frame, self.rig.table.cloth_top_z
+        pixels = project_points(frame.intrinsics, frame.base_T_cam,
+                                np.array([[start[0], start[1], z], [end[0], end[1], z]]))
+        return PixelAction((float(pixels[0][0]), float(pixels[0][1])), (float(pixels[1][0]), float(pixels[1][1])),
+                           self.name, frame.index)
+
+
+POLICY = OraclePolicy

@@ -1,0 +1,37 @@
+"""The policy seam: the oracle sees the simulated mesh through the rig and acts in pixels."""
+
+import cv2
+import numpy as np
+import pytest
+
+from app.engine import TrialEngine
+from app.policies import PolicyContext, available_policies, make_policy
+from perception import MwordConfig
+from perception.errors import ConfigError
+from robot.geometry import pixels_to_plane
+from robot.recorded import open_recorded_rig
+from robot.sim.rig import open_sim_rig
+
+
+def test_the_oracle_refuses_a_rig_without_a_simulated_world(tmp_path):
+    cv2.imwrite(str(tmp_path / "0.png"), np.full((240, 320, 3), 120, np.uint8))
+    with open_recorded_rig(str(tmp_path)) as rig, pytest.raises(ConfigError, match="simulated world only"):
+        make_policy("oracle", PolicyContext(MwordConfig(), 0, rig))
+    assert {"mword", "random", "oracle"} <= set(available_policies())
+
+
+def test_the_oracles_pixels_map_back_onto_the_push_it_planned(tmp_path):
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, sessions_root=tmp_path)
+        engine.start_trial("oracle", "easy", 0)
+        oracle = make_policy("oracle", PolicyContext(engine.config.mword, 0, rig))
+        action = oracle.decide(engine.last)
+        frame = engine.last.frame
+        assert action.source == "oracle" and action.frame_index == frame.index
+        start, end = pixels_to_plane(frame.intrinsics, frame.base_T_cam, np.array([action.start, action.end]),
+                                     rig.table.cloth_top_z)
+        push = engine.execute(action).action["metres"]
+        assert push["distance"] == pytest.approx(push["requested_distance"])  # only whole pushes are planned
+        assert np.allclose(push["point"][:2], start[:2], atol=1e-6)
+        assert np.linalg.norm(end[:2] - start[:2]) == pytest.approx(push["distance"], abs=1e-6)
+        engine.close()
