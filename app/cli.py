@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -81,6 +82,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return _serve_until_interrupted(console.stop, engine.close, rig.close)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import BenchPlan, default_workers, run_bench
     from .progress import ProgressBar
@@ -89,6 +94,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
                            args.baseline, Path(args.sessions))
     workers = default_workers(args.workers)
+    # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
+    # worker processes are stopped, instead of orphans finishing trials into a folder nobody reads.
+    signal.signal(signal.SIGTERM, _interrupt)
     if args.ray is not False:
         _require_ray()
         runner: LocalRunner | RayRunner = RayRunner(args.ray, workers)

@@ -117,7 +117,19 @@ def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the
     assert (out / "results.csv").read_text() == first  # deterministic: the rerun trial gives the same row
 
 
-def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path):
+def live_processes_in_group(group: int, wait_s: float = 5.0) -> list[str]:
+    """Processes of the group still running (zombies waiting for the container's init do not count)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        listing = subprocess.run(["ps", "-o", "stat=,args=", "-g", str(group)], capture_output=True, text=True)
+        alive = [line for line in listing.stdout.splitlines() if line.strip() and not line.lstrip().startswith("Z")]
+        if not alive or time.monotonic() > deadline:
+            return alive
+        time.sleep(0.2)
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "kill"])
+def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path, stop):
     out = tmp_path / "bench"
     command = [
         sys.executable,
@@ -125,13 +137,15 @@ def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path):
         "app.cli",
         *bench(out, tmp_path / "none", "--seeds", "0-3", "--workers", "1", "--policies", "random"),
     ]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                               start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out / "results.csv").is_file():
         time.sleep(0.2)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(stop)
     started = time.monotonic()
     stdout, stderr = process.communicate(timeout=60)
+    assert live_processes_in_group(process.pid) == []  # no worker process outlives the bench
     assert process.returncode == 130, stderr[-2000:]
     assert time.monotonic() - started < 15  # the queue is cancelled, not run
     assert "interrupted" in stderr and "Traceback" not in stderr
