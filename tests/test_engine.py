@@ -156,7 +156,7 @@ def test_partial_and_corrupt_sessions(engine, tmp_path):
 def test_a_pair_starts_both_arms_from_the_identical_state(engine):
     from app.pairing import TrialPair
 
-    pair = TrialPair(engine, "easy", 2, ("mword", "human"))
+    pair = TrialPair(engine, "easy", 1, ("mword", "human"))
     assert pair.next_arm() == "mword"
     first_folder = engine.trial.folder
     engine.execute(engine.propose(policy(engine, "mword")))
