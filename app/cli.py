@@ -16,7 +16,7 @@ from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 from robot.image_files import read_image, write_image
 
-from .trials import TASKS
+from .evaluation.trials import TASKS
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
@@ -39,7 +39,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_trial(args: argparse.Namespace) -> int:
-    from .trials import TrialSpec, run_trial
+    from .evaluation.trials import TrialSpec, run_trial
 
     spec = TrialSpec(args.policy, args.task, args.seed, args.max_steps, Path(args.out) if args.out else None,
                      Path(args.sessions))
@@ -87,9 +87,9 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import BenchPlan, default_workers, run_bench
-    from .progress import ProgressBar
-    from .runners import LocalRunner, RayRunner
+    from .evaluation.bench import BenchPlan, default_workers, run_bench
+    from .evaluation.progress import ProgressBar
+    from .evaluation.runners import LocalRunner, RayRunner
 
     plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
                            args.baseline, Path(args.sessions))

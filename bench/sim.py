@@ -61,7 +61,8 @@ def main() -> None:
         f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms"
     )
     for task in ("easy", "hard"):
-        print(f"build task {task:4s} (seed 0, uncached): {timed(lambda: build_task(world, task, 0)):.2f} s")
+        build_s = timed(lambda name=task: build_task(world, name, 0))
+        print(f"build task {task:4s} (seed 0, uncached): {build_s:.2f} s")
 
     build_task(world, "easy", 0)
     steps = []
@@ -71,7 +72,8 @@ def main() -> None:
         steps.append(time.perf_counter() - start)
     step_ms = statistics.median(steps) * 1e3
     print(
-        f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}"
+        f"physics step (cloth at rest):     median {step_ms:6.2f} ms  "
+        f"-> sim/wall {config.timestep * 1e3 / step_ms:.2f}"
     )
 
     camera.read()
@@ -80,7 +82,8 @@ def main() -> None:
         world.simulate(config.timestep)
         renders.append(timed(camera.read))
     print(
-        f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 15 ms"
+        f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  "
+        "target <= 15 ms"
     )
 
     start_state = world.get_state()
@@ -115,7 +118,8 @@ def main() -> None:
         f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall"
     )
     print(
-        f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  target <= 20 s"
+        f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  "
+        "target <= 20 s"
     )
 
     world.set_state(start_state)

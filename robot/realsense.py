@@ -19,6 +19,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -189,9 +190,11 @@ class RealSenseCamera:
                 self._latest = frame
                 self._condition.notify_all()
             if self.playback is not None:  # a recording is read at the pace it is consumed
-                played = frame.index
                 with self._condition:
-                    self._condition.wait_for(lambda: self._taken >= played or not self._running)
+                    self._condition.wait_for(partial(self._consumed, frame.index))
+
+    def _consumed(self, index: int) -> bool:
+        return self._taken >= index or not self._running
 
     def read(self) -> Frame:
         """The newest frame not yet returned (blocking until it arrives)."""

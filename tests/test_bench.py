@@ -13,13 +13,13 @@ import cv2
 import pytest
 
 from app.actions import PixelAction
-from app.bench import BenchPlan, resume, run_bench
 from app.cli import main
 from app.engine import TrialEngine
-from app.results import TrialResult, is_complete, read_result
-from app.runners import LocalRunner
+from app.evaluation.bench import BenchPlan, resume, run_bench
+from app.evaluation.results import TrialResult, is_complete, read_result
+from app.evaluation.runners import LocalRunner
+from app.evaluation.trials import TrialSpec
 from app.session import SessionError, load_session
-from app.trials import TrialSpec
 from perception.errors import ConfigError
 from robot.sim.rig import open_sim_rig
 
@@ -121,8 +121,12 @@ def live_processes_in_group(group: int, wait_s: float = 5.0) -> list[str]:
     """Processes of the group still running (zombies waiting for the container's init do not count)."""
     deadline = time.monotonic() + wait_s
     while True:
-        listing = subprocess.run(["ps", "-o", "stat=,args=", "-g", str(group)], capture_output=True, text=True)
-        alive = [line for line in listing.stdout.splitlines() if line.strip() and not line.lstrip().startswith("Z")]
+        listing = subprocess.run(
+            ["ps", "-o", "stat=,args=", "-g", str(group)], capture_output=True, text=True
+        )
+        alive = [
+            line for line in listing.stdout.splitlines() if line.strip() and not line.lstrip().startswith("Z")
+        ]
         if not alive or time.monotonic() > deadline:
             return alive
         time.sleep(0.2)
@@ -137,8 +141,9 @@ def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path, stop)
         "app.cli",
         *bench(out, tmp_path / "none", "--seeds", "0-3", "--workers", "1", "--policies", "random"),
     ]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                               start_new_session=True)
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, start_new_session=True
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out / "results.csv").is_file():
         time.sleep(0.2)

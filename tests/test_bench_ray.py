@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from app.bench import BenchPlan, run_bench
-from app.runners import LocalRunner, RayRunner
+from app.evaluation.bench import BenchPlan, run_bench
+from app.evaluation.runners import LocalRunner, RayRunner
 
 pytest.importorskip("ray")
 

@@ -48,16 +48,20 @@ def test_the_viewer_streams_step_frames_to_chromium_and_scrubs(browser, sessions
     try:
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         images = []
-        page.on("websocket", lambda socket: socket.on(
-            "framereceived", lambda payload: images.append(len(payload)) if len(payload) > 5_000 else None))
+        page.on(
+            "websocket",
+            lambda socket: socket.on(
+                "framereceived", lambda payload: images.append(len(payload)) if len(payload) > 5_000 else None
+            ),
+        )
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.locator("canvas").first.wait_for()
         wait_for(lambda: (page.wait_for_timeout(100), images)[1], what="the first frames")
         page.wait_for_timeout(1500)  # textures decoded and drawn
         shot = screenshot(page)
         canvas = page.locator("canvas").first.bounding_box()
-        left = shot[:, int(canvas["x"]): int(canvas["x"] + canvas["width"] / 2)]
-        right = shot[:, int(canvas["x"] + canvas["width"] / 2): int(canvas["x"] + canvas["width"])]
+        left = shot[:, int(canvas["x"]) : int(canvas["x"] + canvas["width"] / 2)]
+        right = shot[:, int(canvas["x"] + canvas["width"] / 2) : int(canvas["x"] + canvas["width"])]
         for half in (left, right):  # one session's blue cloth on each side
             assert cloth_fraction(half) > 0.01
         assert page.get_by_text("step 0 of").count() == 2

@@ -6,10 +6,10 @@ import re
 import numpy as np
 import pytest
 
-from app.analysis import compare, human_pairs
-from app.report import BenchReport, FailedTrial, Skipped, write_reports
-from app.results import TrialResult
-from app.stats import mean_ci, paired_difference, success_rate, time_to_criterion
+from app.evaluation.analysis import compare, human_pairs
+from app.evaluation.report import BenchReport, FailedTrial, Skipped, write_reports
+from app.evaluation.results import TrialResult
+from app.evaluation.stats import mean_ci, paired_difference, success_rate, time_to_criterion
 
 REFERENCE = 0.33
 

@@ -27,7 +27,9 @@ class OraclePolicy:
         from robot.sim.oracle import MeshOracle
 
         if context.rig is None or context.rig.world is None:
-            raise ConfigError("the oracle policy knows the simulated mesh: it runs on the simulated world only")
+            raise ConfigError(
+                "the oracle policy knows the simulated mesh: it runs on the simulated world only"
+            )
         self.rig: Rig = context.rig
         self.world = context.rig.world
         self.planner = MeshOracle(self.world.config)
@@ -48,10 +50,15 @@ class OraclePolicy:
         except TargetRefused as error:
             raise ActionError(str(error)) from None
         frame, z = observation.frame, self.rig.table.cloth_top_z
-        pixels = project_points(frame.intrinsics, frame.base_T_cam,
-                                np.array([[start[0], start[1], z], [end[0], end[1], z]]))
-        return PixelAction((float(pixels[0][0]), float(pixels[0][1])), (float(pixels[1][0]), float(pixels[1][1])),
-                           self.name, frame.index)
+        pixels = project_points(
+            frame.intrinsics, frame.base_T_cam, np.array([[start[0], start[1], z], [end[0], end[1], z]])
+        )
+        return PixelAction(
+            (float(pixels[0][0]), float(pixels[0][1])),
+            (float(pixels[1][0]), float(pixels[1][1])),
+            self.name,
+            frame.index,
+        )
 
 
 POLICY = OraclePolicy

@@ -130,7 +130,8 @@ def build_xml(config: SimConfig) -> str:
     )
     return f"""
 <mujoco model="mword-cloth">
-  <option timestep="{config.timestep}" integrator="discrete" solver="CG" tolerance="1e-6" iterations="100" cone="elliptic" impratio="10"/>
+  <option timestep="{config.timestep}" integrator="discrete" solver="CG" tolerance="1e-6" iterations="100"
+          cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="{config.image_size}" offheight="{config.image_size}"/>
     <quality shadowsize="0" offsamples="0"/>
@@ -138,7 +139,8 @@ def build_xml(config: SimConfig) -> str:
   </visual>
   <asset>
     <material name="table" rgba="0.47 0.47 0.46 1" specular="0" shininess="0"/>
-    <texture name="fabric" type="2d" builtin="flat" width="{FABRIC_TEXELS}" height="{FABRIC_TEXELS}" rgb1="1 1 1"/>
+    <texture name="fabric" type="2d" builtin="flat" width="{FABRIC_TEXELS}" height="{FABRIC_TEXELS}"
+             rgb1="1 1 1"/>
     <material name="cloth" texture="fabric" rgba="0.12 0.32 0.85 1" specular="0" shininess="0"/>
     <material name="finger" rgba="0.85 0.85 0.82 1" specular="0.2"/>
   </asset>
@@ -152,7 +154,8 @@ def build_xml(config: SimConfig) -> str:
       <joint name="finger_x" type="slide" axis="1 0 0" range="-0.2 1.2" damping="0"/>
       <joint name="finger_y" type="slide" axis="0 1 0" range="-0.7 0.7"/>
       <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6"/>
-      <geom name="ball" type="sphere" size="{config.finger_radius}" mass="{config.finger_mass}" material="finger"
+      <geom name="ball" type="sphere" size="{config.finger_radius}" mass="{config.finger_mass}"
+            material="finger"
             contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}"/>
     </body>
 {grasps}
@@ -161,7 +164,8 @@ def build_xml(config: SimConfig) -> str:
               mass="{config.cloth_mass}" material="cloth">
       <elasticity young="{config.young}" poisson="0.2" thickness="3.5e-4" elastic2d="both" damping="0.01"
                   yield="0 {config.bending_yield}"/>
-      <contact condim="3" friction="{config.friction}" solref="{config.contact_solref}" solimp="0.95 0.99 0.0001"
+      <contact condim="3" friction="{config.friction}" solref="{config.contact_solref}"
+               solimp="0.95 0.99 0.0001"
                contype="3" conaffinity="3" selfcollide="{config.selfcollide}"/>
     </flexcomp>
   </worldbody>

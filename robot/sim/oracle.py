@@ -42,8 +42,7 @@ class MeshOracle:
         self.candidates = candidates
         self.drag_speed = drag_speed
         self.rest = np.array([config.rest_position(v) for v in range(config.grid**2)])
-        self._lookahead: SimWorld | None = None
-        self._triangles: np.ndarray | None = None
+        self._lookahead: tuple[SimWorld, np.ndarray] | None = None  # built on first use: a second model
 
     def proposals(self, vertices: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Candidate (start_xy, end_xy) finger-centre pushes for the cloth in `vertices`."""
@@ -66,12 +65,19 @@ class MeshOracle:
                 pushes.append((start, start + direction * length))
         return pushes[: self.candidates]
 
-    def score(self, world: SimWorld, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+    def _private_world(self) -> tuple[SimWorld, np.ndarray]:
+        if self._lookahead is None:
+            world = SimWorld(self.config)
+            self._lookahead = (world, mesh.triangles(world.model))
+        return self._lookahead
+
+    def score(self, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
         """Top-view coverage (m²) after executing the push on the private copy from `state`."""
+        world, triangles = self._private_world()
         world.set_state(state)
         world.press_drag_lift(start, end, speed=self.drag_speed)
         world.simulate(SETTLE_AFTER_PUSH_S)
-        return mesh.top_coverage(world.cloth_vertices(), self._triangles, self.config.cloth_center)
+        return mesh.top_coverage(world.cloth_vertices(), triangles, self.config.cloth_center)
 
     def plan(
         self,
@@ -81,13 +87,10 @@ class MeshOracle:
         """The best allowed candidate push (start_xy, end_xy) for the live `world`'s cloth.
 
         Raises TargetRefused if no candidate is allowed."""
-        if self._lookahead is None:
-            self._lookahead = SimWorld(self.config)
-            self._triangles = mesh.triangles(self._lookahead.model)
         with world.lock:
             state, vertices = world.get_state(), world.cloth_vertices()
         pushes = [(s, e) for s, e in self.proposals(vertices) if allowed(s, e)]
         if not pushes:
             raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
-        scores = [self.score(self._lookahead, state, s, e) for s, e in pushes]
+        scores = [self.score(state, s, e) for s, e in pushes]
         return pushes[int(np.argmax(scores))]

@@ -28,6 +28,10 @@ class SimExploded(MwordError, RuntimeError):
     """The cloth left the table or went NaN: the physics state is unusable."""
 
 
+def _xyz(values: np.ndarray) -> tuple[float, float, float]:
+    return float(values[0]), float(values[1]), float(values[2])
+
+
 class SimWorld:
     def __init__(self, config: SimConfig = SimConfig()) -> None:
         self.config = config
@@ -178,13 +182,11 @@ class SimWorld:
             target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
             self.data.ctrl[0:2] = target
             if i % 5 == 0:
-                path.append(
-                    tuple(float(x) for x in self.data.qpos[self._finger_qpos : self._finger_qpos + 3])
-                )
+                path.append(_xyz(self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
 
         self.simulate(drag_steps * self.model.opt.timestep, ramp)
         self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
-        path.append(tuple(float(x) for x in self.finger_position()))
+        path.append(_xyz(self.finger_position()))
         with self.lock:
             self.data.ctrl[0:2] = self.finger_position()[:2]
             self.data.ctrl[2] = above

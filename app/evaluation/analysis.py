@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .policies import HUMAN
+from ..policies import HUMAN
 from .results import TrialResult
 from .stats import (
     Estimate,

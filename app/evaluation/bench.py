@@ -1,6 +1,6 @@
 """`mword bench`: policies × tasks × seeds, run as worker processes or Ray tasks, resumable.
 
-Each trial is `app.trials.run_trial` writing `<out>/sessions/<policy>-<task>-seed<seed>/`. A rerun
+Each trial is `app.evaluation.trials.run_trial` writing `<out>/sessions/<policy>-<task>-seed<seed>/`. A rerun
 into the same --out keeps the sessions that finished and reruns torn ones; results.csv and
 results.md are rewritten after every finished trial, coverage.png when the run ends (also on Ctrl-C,
 which cancels the queued trials). A trial that fails is recorded as failed and the others go on.
@@ -17,12 +17,12 @@ from typing import Protocol
 
 from perception.errors import ConfigError
 
-from .engine import StopRule
-from .policies import HUMAN
+from ..engine import StopRule
+from ..policies import HUMAN
+from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .runners import Outcome, Runner
-from .session import FRAMES, HEADER, STEPS, SessionError, load_session
 from .trials import TASKS, TrialSpec
 
 SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
@@ -81,7 +81,7 @@ class BenchPlan:
         baseline: str,
         human_root: Path | None,
     ) -> BenchPlan:
-        from .policies import available_policies
+        from ..policies import available_policies
 
         names = sorted(p for p in available_policies() if p != HUMAN)
         return cls(

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from perception.errors import ConfigError
 
 if TYPE_CHECKING:
-    from .session import StepRecord
+    from ..session import StepRecord
 
 TASKS = ("easy", "hard")
 
@@ -42,8 +42,8 @@ def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = No
     """Run one whole trial on the simulated world and return the engine's summary (contract 3)."""
     from robot.sim.rig import open_sim_rig
 
-    from .engine import StopRule, TrialConfig, TrialEngine
-    from .policies import PolicyContext, make_policy
+    from ..engine import StopRule, TrialConfig, TrialEngine
+    from ..policies import PolicyContext, make_policy
 
     config = TrialConfig(stop=StopRule(max_steps=spec.max_steps))
     with open_sim_rig() as rig:

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .engine import normalized_improvement
-from .session import Session, SessionError, load_session
+from ..engine import normalized_improvement
+from ..session import Session, SessionError, load_session
 
 DEFAULT_TARGET = 0.99  # the thesis's rC threshold (engine.StopRule's default)
 REFUSED = "could not act"  # how the engine's stop reason says a push was refused or impossible

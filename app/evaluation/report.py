@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..policies import HUMAN
 from .analysis import (
     SIGNIFICANCE,
     CellSummary,
@@ -25,7 +26,6 @@ from .analysis import (
     summarize,
     trial_order,
 )
-from .policies import HUMAN
 from .results import TrialResult
 from .stats import Estimate, Interval, mean_ci, time_to_criterion
 

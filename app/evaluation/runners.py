@@ -1,6 +1,6 @@
 """Where bench trials run: spawned worker processes, or Ray tasks on a local instance or a cluster.
 
-Both run the same function (`bench_trial`, around `app.trials.run_trial`) and yield each trial's
+Both run the same function (`bench_trial`, around `app.evaluation.trials.run_trial`) and yield each trial's
 result as it finishes, or the one-line reason it failed, so one failure never stops the others.
 On Ctrl-C both drop the queue and stop the running trials, which stay torn for the next run.
 """
@@ -20,8 +20,8 @@ from typing import Any, TypeVar
 
 from perception.errors import MwordError
 
+from ..session import HEADER
 from .results import TrialResult, read_result
-from .session import HEADER
 from .trials import TrialSpec, run_trial
 
 
