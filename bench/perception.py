@@ -27,18 +27,10 @@ import numpy as np
 from perception import MwordConfig, analyze, segment_cloth
 from perception.gabor import complex_kernels
 from perception.operation_point import NEIGHBOUR_OFFSETS
-from perception.synthetic import RidgePatch, SyntheticCloth, render
+from perception.synthetic import RIDGE_CASES, RidgePatch, SyntheticCloth, render
 
 TEST_IMAGES = [
-    SyntheticCloth(patches=(RidgePatch(center, angle),), seed=3)
-    for center, angle in [
-        ((450, 270), 30.0),
-        ((270, 450), 100.0),
-        ((510, 510), 135.0),
-        ((210, 330), 0.0),
-        ((390, 210), 75.0),
-        ((330, 390), 160.0),
-    ]
+    SyntheticCloth(patches=(RidgePatch(center, angle),), seed=3) for center, angle in RIDGE_CASES
 ] + [SyntheticCloth(patches=(RidgePatch((450, 270), 30, amplitude=0.15), RidgePatch((270, 450), 100)))]
 
 

@@ -62,3 +62,15 @@ def cloth_mask(spec: SyntheticCloth) -> np.ndarray:
     mask = np.zeros((height, width), bool)
     mask[y0:y1, x0:x1] = True
     return mask
+
+
+# Single ridge patches (centre in pixels, ridge angle in degrees) spread over a 720² frame and its
+# orientations: the cases the tests and the perception bench both check mWORD on.
+RIDGE_CASES: tuple[tuple[tuple[int, int], float], ...] = (
+    ((450, 270), 30.0),
+    ((270, 450), 100.0),
+    ((510, 510), 135.0),
+    ((210, 330), 0.0),
+    ((390, 210), 75.0),
+    ((330, 390), 160.0),
+)

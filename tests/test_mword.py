@@ -5,7 +5,7 @@ import pytest
 
 from perception import GaborConfig, MwordConfig, PerceptionError, StretchConfig, analyze
 from perception.errors import ConfigError
-from perception.synthetic import RidgePatch, SyntheticCloth, render
+from perception.synthetic import RIDGE_CASES, RidgePatch, SyntheticCloth, render
 
 
 def angle_between(a, b) -> float:
@@ -16,16 +16,6 @@ def angle_between(a, b) -> float:
 
 def block_of(point, image_size=(720, 720), grid=(12, 12)):
     return int(point[1] // (image_size[0] / grid[0])), int(point[0] // (image_size[1] / grid[1]))
-
-
-RIDGE_CASES = [
-    ((450, 270), 30.0),
-    ((270, 450), 100.0),
-    ((510, 510), 135.0),
-    ((210, 330), 0.0),
-    ((390, 210), 75.0),
-    ((330, 390), 160.0),
-]
 
 
 @pytest.mark.parametrize("orientations", [8, 12])

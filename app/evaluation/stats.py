@@ -43,6 +43,19 @@ class Estimate:
     n: int
 
 
+def _bootstrap_mean(data: np.ndarray, method: str) -> tuple[float, float]:
+    result = stats.bootstrap(
+        (data,),
+        np.mean,
+        confidence_level=CONFIDENCE,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        method=method,
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+    )
+    low, high = result.confidence_interval
+    return float(low), float(high)
+
+
 def mean_ci(values: Sequence[float] | np.ndarray) -> Estimate:
     data = np.asarray(values, dtype=float)
     if data.size == 0:
@@ -52,25 +65,9 @@ def mean_ci(values: Sequence[float] | np.ndarray) -> Estimate:
         return Estimate(mean, Interval(math.nan, math.nan), 1)
     if np.ptp(data) == 0:  # every resample has the same mean; BCa would divide by zero
         return Estimate(mean, Interval(mean, mean), int(data.size))
-    result = stats.bootstrap(
-        (data,),
-        np.mean,
-        confidence_level=CONFIDENCE,
-        n_resamples=BOOTSTRAP_RESAMPLES,
-        method="BCa",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    low, high = result.confidence_interval
+    low, high = _bootstrap_mean(data, "BCa")
     if not (math.isfinite(low) and math.isfinite(high)):  # BCa degenerate (e.g. one outlier): percentile
-        result = stats.bootstrap(
-            (data,),
-            np.mean,
-            confidence_level=CONFIDENCE,
-            n_resamples=BOOTSTRAP_RESAMPLES,
-            method="percentile",
-            rng=np.random.default_rng(BOOTSTRAP_SEED),
-        )
-        low, high = result.confidence_interval
+        low, high = _bootstrap_mean(data, "percentile")
     return Estimate(mean, Interval(float(low), float(high)), int(data.size))
 
 
