@@ -79,9 +79,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from robot.live import LiveCamera
 
     from .backends import choose_backend
-    from .console import Console
+    from .console import Console, access_token
+    from .console.gate import check_port_free
     from .engine import TrialEngine
 
+    token = access_token(args.host, args.allow_remote)
+    check_port_free(args.host, args.port)  # before building the world, not after
     backend = choose_backend(args.backend, args.camera, args.robot_host, lambda line: print(line, file=sys.stderr),
                              args.robot_config, args.calibration)
     backend.camera = LiveCamera(backend.camera)
@@ -90,10 +93,23 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if backend.tasks is not None:
         backend.tasks.load(args.task, args.seed)
     engine.observe()
-    console = Console(backend, engine, args.host, args.port, args.task, args.seed)
-    print(f"mword console on http://{args.host}:{console.server.get_port()} ({backend.name}); Ctrl-C to stop",
-          file=sys.stderr, flush=True)
+    try:
+        console = Console(backend, engine, args.host, args.port, args.task, args.seed, token=token)
+    except BaseException:
+        engine.close()
+        backend.close()
+        raise
+    _announce("mword console", args.host, console.server.get_port(), token, f" ({backend.name})")
     return _serve_until_interrupted(console.stop, engine.close, backend.close)
+
+
+def _announce(what: str, host: str, port: int, token: str | None, detail: str = "") -> None:
+    from .console import page_url
+
+    if token is not None:
+        print(f"WARNING: serving on {host}, not loopback: anyone on that network who has this URL can "
+              "drive the robot. Share it only with the operators.", file=sys.stderr)
+    print(f"{what} on {page_url(host, port, token)}{detail}; Ctrl-C to stop", file=sys.stderr, flush=True)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -117,14 +133,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from .console import access_token
     from .replay import ReplayViewer, export_html
 
     folders = [Path(folder) for folder in args.sessions]
     if args.export:
         print(export_html(folders, Path(args.export)))
         return 0
-    viewer = ReplayViewer(folders, args.host, args.port)
-    print(f"replay on http://{args.host}:{viewer.server.get_port()}; Ctrl-C to stop", file=sys.stderr, flush=True)
+    token = access_token(args.host, args.allow_remote)
+    viewer = ReplayViewer(folders, args.host, args.port, token)
+    _announce("replay", args.host, viewer.server.get_port(), token)
     return _serve_until_interrupted(viewer.stop)
 
 
@@ -154,6 +172,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print(report(result, intrinsics))
     print(f"wrote {args.out}")
     return 0
+
+
+def _add_host_arguments(p: argparse.ArgumentParser, port: int) -> None:
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback only)")
+    p.add_argument("--port", type=int, default=port, help=f"port (default {port}); a busy port is an error")
+    p.add_argument("--allow-remote", action="store_true",
+                   help="allow a non-loopback --host: anyone on that network with the printed URL can act")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -187,8 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot-host", default=None, metavar="HOST", help="Franka FCI hostname (with --backend franka)")
     p.add_argument("--robot-config", default=None, metavar="FILE", help="Franka config JSON (workspace, speeds, ...)")
     p.add_argument("--calibration", default=None, metavar="FILE", help="hand-eye calibration from mword calibrate")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8080)
+    _add_host_arguments(p, 8080)
     p.add_argument("--task", default="easy", choices=["easy", "hard"])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
@@ -207,8 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser("replay", help="scrub through saved sessions side by side, or export them to HTML")
     p.add_argument("sessions", nargs="+", metavar="SESSION", help="session folder(s)")
     p.add_argument("--export", metavar="OUT.html", help="write one self-contained HTML file instead of serving")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8081)
+    _add_host_arguments(p, 8081)
     p.set_defaults(handler=cmd_replay)
 
     from robot.calibration import METHODS

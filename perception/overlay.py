@@ -1,7 +1,15 @@
-"""Drawing mWORD's result over a frame (heatmap, per-block arrows, CoM, blocks, action).
+"""Drawing mWORD's result over a frame (heatmap, per-block arrows, CoM, centre block, action).
 
 Pure: image and result in, new image out. The console toggles layers; `mword analyze --overlay`
-draws them all. Colours follow the thesis's Fig. 2: blue = centre block, red = operation point.
+draws them all; the replay and its HTML export use the same colours.
+
+Colours (one meaning each, everywhere): mWORD's action red, the human's orange; per-block
+arrows white; the centre block a white box; the centre of mass a magenta cross. The heatmap is
+viridis (purple → green → yellow), which stands out on a blue cloth, on a FIXED scale: the block
+magnitude (the Gabor orientation contrast, max − min over θ) is shown from 0 (no tint) to
+`HEATMAP_FULL_SCALE` (full colour), and tint opacity grows with its square root, so a flat cloth
+(peaks ≈ 0.06 in the simulated world) looks untinted and a crumpled one (peaks 3–7) lights up —
+the colours of two frames can be compared. Arrow length uses the same scale.
 """
 
 from __future__ import annotations
@@ -13,7 +21,20 @@ import numpy as np
 
 from .mword import MwordResult
 
-BLUE, RED, WHITE, BLACK, YELLOW = (255, 80, 0), (0, 0, 255), (255, 255, 255), (0, 0, 0), (0, 220, 255)
+BGR = tuple[int, int, int]
+MWORD_RED: BGR = (0, 0, 255)
+HUMAN_ORANGE: BGR = (0, 140, 255)
+WHITE: BGR = (255, 255, 255)
+BLACK: BGR = (0, 0, 0)
+MAGENTA: BGR = (255, 0, 255)
+HEATMAP_FULL_SCALE = 6.0  # block magnitude shown at full colour (see the module docstring)
+HEATMAP_MAX_ALPHA = 0.7
+HEATMAP_FLOOR = 0.02  # scaled magnitudes below this are not tinted at all
+
+
+def actor_colour(actor: str) -> BGR:
+    """The human's actions orange; a policy's (mWORD, and the random baseline) red."""
+    return HUMAN_ORANGE if actor == "human" else MWORD_RED
 
 
 @dataclass(frozen=True)
@@ -23,57 +44,87 @@ class OverlayLayers:
     com: bool = True
     center_block: bool = True
     action: bool = True
-    heatmap_alpha: float = 0.45
 
 
-def heatmap_image(result: MwordResult) -> np.ndarray:
-    """The per-block magnitude as a full-size JET colour image (blocks stay crisp)."""
-    peak = float(result.magnitude.max())
-    scaled = np.zeros_like(result.magnitude) if peak <= 0 else result.magnitude / peak
-    blocks = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_JET)
+def scaled_magnitude(result: MwordResult) -> np.ndarray:
+    """Per-block magnitude on the fixed scale, 0..1."""
+    return np.clip(result.magnitude / HEATMAP_FULL_SCALE, 0.0, 1.0)
+
+
+def heatmap_image(result: MwordResult) -> tuple[np.ndarray, np.ndarray]:
+    """Full-size viridis colour and per-pixel opacity of the block magnitudes (blocks stay crisp)."""
+    scaled = scaled_magnitude(result)
+    blocks = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
     height, width = result.image_size
-    return cv2.resize(blocks, (width, height), interpolation=cv2.INTER_NEAREST)
+    colour = cv2.resize(blocks, (width, height), interpolation=cv2.INTER_NEAREST)
+    opacity = np.where(scaled < HEATMAP_FLOOR, 0.0, np.sqrt(scaled) * HEATMAP_MAX_ALPHA)
+    alpha = cv2.resize(opacity.astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
+    return colour, alpha
+
+
+def colour_bar(width: int = 240, height: int = 14) -> np.ndarray:
+    """The heatmap's scale as a BGR strip, 0 on the left to HEATMAP_FULL_SCALE on the right."""
+    ramp = np.linspace(0, 255, width).astype(np.uint8)[None, :].repeat(height, axis=0)
+    return cv2.applyColorMap(ramp, cv2.COLORMAP_VIRIDIS)
 
 
 def _point(p: tuple[float, float]) -> tuple[int, int]:
     return int(round(p[0])), int(round(p[1]))
 
 
-def draw_arrow(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], colour, thickness: int) -> None:
+def draw_arrow(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], colour: BGR,
+               thickness: int) -> None:
     cv2.arrowedLine(image, _point(start), _point(end), BLACK, thickness + 2, cv2.LINE_AA, tipLength=0.25)
     cv2.arrowedLine(image, _point(start), _point(end), colour, thickness, cv2.LINE_AA, tipLength=0.25)
+
+
+def draw_action(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], actor: str,
+                scale: int = 1) -> None:
+    """An action as drawn everywhere: a dot on the operation point and an arrow along the push."""
+    colour = actor_colour(actor)
+    draw_arrow(image, start, end, colour, 3 * scale)
+    cv2.circle(image, _point(start), 8 * scale, BLACK, -1, cv2.LINE_AA)
+    cv2.circle(image, _point(start), 6 * scale, colour, -1, cv2.LINE_AA)
 
 
 def draw_overlay(image_bgr: np.ndarray, result: MwordResult, layers: OverlayLayers = OverlayLayers()) -> np.ndarray:
     out = image_bgr.copy()
     scale = max(1, round(min(result.image_size) / 360))
     if layers.heatmap:
-        heat = heatmap_image(result)
-        blended = cv2.addWeighted(out, 1 - layers.heatmap_alpha, heat, layers.heatmap_alpha, 0)
-        out[result.mask] = blended[result.mask]
+        colour, alpha = heatmap_image(result)
+        alpha = np.where(result.mask, alpha, 0.0)[..., None]
+        out = (out * (1.0 - alpha) + colour * alpha).astype(np.uint8)
     block_h, block_w = result.block_size
     if layers.arrows:
-        peak = float(result.magnitude.max()) or 1.0
+        scaled = scaled_magnitude(result)
         half = 0.45 * min(block_h, block_w)
         rows, cols = result.grid
         for r in range(rows):
             for c in range(cols):
-                m = float(result.magnitude[r, c])
-                if m <= 0.05 * peak:
+                if scaled[r, c] <= 0.03:
                     continue
                 u, v = result.block_center(r, c)
                 dx, dy = result.direction[r, c]
-                length = half * (0.3 + 0.7 * m / peak)
+                length = half * (0.3 + 0.7 * float(scaled[r, c]))
                 draw_arrow(out, (u, v), (u + dx * length, v + dy * length), WHITE, scale)
     if layers.center_block:
         r, c = result.center_block
         top_left = (int(c * block_w), int(r * block_h))
         bottom_right = (int((c + 1) * block_w), int((r + 1) * block_h))
-        cv2.rectangle(out, top_left, bottom_right, BLUE, 2 * scale)
-        cv2.circle(out, _point(result.block_center(r, c)), 4 * scale, BLUE, -1, cv2.LINE_AA)
+        cv2.rectangle(out, top_left, bottom_right, BLACK, 4 * scale)
+        cv2.rectangle(out, top_left, bottom_right, WHITE, 2 * scale)
     if layers.com:
-        cv2.drawMarker(out, _point(result.com), YELLOW, cv2.MARKER_CROSS, 14 * scale, 2 * scale, cv2.LINE_AA)
+        cv2.drawMarker(out, _point(result.com), BLACK, cv2.MARKER_CROSS, 16 * scale, 4 * scale, cv2.LINE_AA)
+        cv2.drawMarker(out, _point(result.com), MAGENTA, cv2.MARKER_CROSS, 14 * scale, 2 * scale, cv2.LINE_AA)
     if layers.action and result.operation_point is not None and result.stretch_end is not None:
-        draw_arrow(out, result.operation_point, result.stretch_end, RED, 2 * scale)
-        cv2.circle(out, _point(result.operation_point), 5 * scale, RED, -1, cv2.LINE_AA)
+        draw_action(out, result.operation_point, result.stretch_end, "mword", scale)
     return out
+
+
+LEGEND: tuple[tuple[str, BGR], ...] = (
+    ("mWORD's action (proposal / push taken)", MWORD_RED),
+    ("the human's action", HUMAN_ORANGE),
+    ("white arrows: per-block stretch direction, length ∝ wrinkle magnitude", WHITE),
+    ("white box: the most wrinkled (centre) block", WHITE),
+    ("magenta cross: the cloth's centre of mass", MAGENTA),
+)

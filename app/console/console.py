@@ -1,0 +1,247 @@
+"""The operator console: per-page panels and live images around one `TrialEngine`.
+
+The console only drives the engine; everything it records goes through the engine. Inputs that
+change a trial are the controller's alone (observers see them disabled, and their edits are
+reverted); view preferences (overlay layers, the view) belong to each page. A message goes to
+the page that caused it; what every operator must know (e-stop, fault, a trial stopping, control
+changing hands) goes to all.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from typing import Any
+
+import viser
+
+from robot.live import LiveCamera
+from robot.protocols import DeviceUnavailable
+
+from ..actions import ActionError, PixelAction
+from ..backends import Backend
+from ..engine import EngineBusy, TrialEngine
+from ..policies import HUMAN, available_policies
+from . import status
+from .control import BadMessage, ControlLock, guarded
+from .gate import start_server
+from .pages import Pages
+from .settings import TrialSettings
+from .trial_ops import ConsoleState, Plan, TrialOps
+from .view import ImageLayout
+from .worker import Worker
+
+log = logging.getLogger("mword.console")
+
+
+class Console:
+    def __init__(self, backend: Backend, engine: TrialEngine, host: str, port: int, task: str, seed: int,
+                 fps: float = 30.0, actor: str = "mword", token: str | None = None) -> None:
+        self.backend, self.engine = backend, engine
+        self.live: LiveCamera = engine.camera  # type: ignore[assignment]
+        self.lock = threading.RLock()
+        config = engine.config
+        self.actors = (HUMAN, *available_policies())
+        self.state = ConsoleState(TrialSettings(actor, task, seed, config.stretch_px, config.stop.max_steps,
+                                                config.stop.target_relative_coverage))
+        self.control = ControlLock()
+        self.worker = Worker(self.notify, self.refresh)
+        self.ops = TrialOps(engine, self.state, self.lock, self.report_all, self.refresh, self.control.holds)
+        self.control.on_stop.append(self._stop_work)
+        intrinsics = self.live.intrinsics
+        self.layout = ImageLayout(intrinsics.width, intrinsics.height)
+        self.messages: dict[int, str] = {}
+        self.server = start_server(host, port, token)
+        self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False,
+                                        show_share_button=False)
+        self.server.gui.main_panel.dock_right()
+        self.pages = Pages(self)
+        self.server.on_client_connect(self.pages.connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self.ops.update_proposal()
+        self.fps = fps
+        self.frames_sent = 0
+        self.click_log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
+        self._running = True
+        self._frame_thread = threading.Thread(target=self._frame_loop, name="console-frames", daemon=True)
+        self._frame_thread.start()
+
+    # --- messages ---------------------------------------------------------------------------
+    def notify(self, client: viser.ClientHandle | None, title: str, body: str, color: str = "blue") -> None:
+        """To the page that caused it (its status line too)."""
+        if client is None:
+            return
+        client.add_notification(title, body, auto_close_seconds=6.0, color=color)  # type: ignore[arg-type]
+        self.messages[client.client_id] = f"{title}: {body}"
+
+    def broadcast(self, title: str, body: str, color: str = "blue") -> None:
+        """To every page: events every operator must know."""
+        for client in self.server.get_clients().values():
+            self.notify(client, title, body, color)
+
+    def report_all(self, message: str) -> None:
+        for client_id in list(self.messages) + list(self.server.get_clients()):
+            self.messages[client_id] = message
+        trial = self.engine.trial
+        if trial is not None and trial.stop_reason and "stopped" not in message:
+            self.broadcast("Trial stopped", status.short_reason(trial.stop_reason), "blue")
+
+    def guard(self, handler: Any, needs_control: bool = True, revert: Any = None) -> Any:
+        return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+
+    # --- control ----------------------------------------------------------------------------
+    def _stop_work(self, why: str) -> None:
+        with self.lock:
+            was_running = self.state.auto_run
+            self.state.auto_run = False
+        dropped = self.worker.drop()
+        if was_running or dropped:
+            log.info("auto-run ended / queued action dropped: %s", why)
+        self.refresh()
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        self.pages.drop(client.client_id)
+        self.messages.pop(client.client_id, None)
+        if self.control.holds(client.client_id):
+            self.control.lose(client.client_id, "the page disconnected or stopped answering")
+            self.broadcast("Control", f"client {client.client_id} disconnected: nobody has control", "yellow")
+        self.refresh()
+
+    def estop(self, event: Any) -> None:
+        self.backend.robot.stop()
+        with self.lock:
+            self.state.estop = True
+        self.control.interrupt("e-stop")
+        self.broadcast("E-STOP", f"client {event.client_id} pressed the e-stop: the robot is stopped", "red")
+
+    def release_estop(self, event: Any) -> None:
+        self.backend.robot.reset_stop()
+        with self.lock:
+            self.state.estop = False
+        self.broadcast("E-stop released", f"client {event.client_id} released the e-stop", "green")
+
+    def take_control(self, event: Any) -> None:
+        self.control.take(event.client_id)
+        self.broadcast("Control", f"client {event.client_id} has control", "green")
+
+    def release_control(self, event: Any) -> None:
+        self.control.lose(event.client_id, "released")
+        with self.lock:
+            self.state.clear_clicks()
+        self.broadcast("Control", f"client {event.client_id} released control", "blue")
+
+    # --- requests that move the robot: claimed here, in the callback ------------------------
+    def _not_estopped(self) -> None:
+        if self.state.estop:
+            raise ActionError("the e-stop is engaged: release it first")
+
+    def start_trial(self, event: Any) -> None:
+        self._not_estopped()
+        self.worker.submit("building the task" if self.ops.sim else "starting the trial", self.ops.start,
+                           event.client)
+
+    def execute(self, event: Any) -> None:
+        self._not_estopped()
+        plan = self.ops.plan_for_execute()
+        self.worker.submit("pushing", lambda: self.ops.push(plan), event.client)
+
+    def set_auto(self, event: Any) -> None:
+        value = event.target.value
+        if not isinstance(value, bool):
+            raise BadMessage(f"auto-run must be true or false, not {value!r}")
+        if not value:
+            with self.lock:
+                self.state.auto_run = False
+            return
+        self._not_estopped()
+        if self.state.settings.actor == HUMAN:
+            raise ActionError("choose a policy as the actor to auto-run it")
+        with self.lock:
+            self.state.auto_run = True
+        try:
+            self.worker.submit("auto-run", lambda: self.ops.auto_run(event.client_id), event.client)
+        except EngineBusy:
+            with self.lock:
+                self.state.auto_run = False
+            raise
+
+    def pair_next(self, event: Any, order: str) -> None:
+        self._not_estopped()
+        self.worker.submit("starting the next arm", lambda: self.ops.pair_next(order), event.client)
+
+    def capture(self, event: Any) -> None:
+        self.worker.submit("capturing the flat reference", lambda: self.report_all(
+            f"flat reference coverage {self.engine.capture_reference():.4f}"), event.client)
+
+    # --- the human's clicks ----------------------------------------------------------------
+    def image_click(self, event: viser.SceneNodePointerEvent) -> None:
+        started = time.perf_counter()
+        try:
+            ray = [tuple(event.ray_origin), tuple(event.ray_direction)]
+            if not all(len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
+                       for v in ray):
+                raise BadMessage(f"a click ray must be two triples of finite numbers, got {ray!r}")
+            if not self.control.holds(event.client_id):
+                raise ActionError("you are observing: press 'Take control' to act")
+            if self.state.settings.actor != HUMAN:
+                raise ActionError(f"the actor is {self.state.settings.actor}: choose 'human' to click actions")
+            if self.worker.slot.busy:
+                raise EngineBusy("the robot is moving: clicks are ignored until the step ends")
+            pixel = self.layout.ray_to_pixel(0, *ray)
+            if pixel is None:
+                raise ActionError("that click is off the image")
+            self._handle_click(pixel)
+        except BadMessage as error:
+            log.warning("bad message from client %s: %s", event.client_id, error)
+            self.notify(event.client, "Bad input", str(error), "red")
+        except (ActionError, EngineBusy) as error:
+            self.notify(event.client, "Click ignored", str(error), "yellow")
+        finally:
+            self.click_log.append((started, time.perf_counter() - started))
+            self.refresh()
+
+    def _handle_click(self, pixel: tuple[float, float]) -> None:
+        with self.lock:
+            state, observation = self.state, self.engine.last
+            if state.pending is None:
+                if observation is None or observation.result is None or self.engine.trial is None:
+                    raise ActionError("no analysed frame yet: start a trial first")
+                if not observation.result.mask[int(pixel[1]), int(pixel[0])]:
+                    raise ActionError("the operation point must be on the cloth")
+                state.pending, state.second, state.planned = pixel, None, None
+            else:
+                action = PixelAction.from_clicks(state.pending, pixel, self.engine.config.stretch_px)
+                state.planned, state.second, state.pending = Plan(action, observation), pixel, None
+
+    def cancel(self, event: Any) -> None:
+        with self.lock:
+            self.state.clear_clicks()
+
+    # --- display ------------------------------------------------------------------------------
+    def refresh(self) -> None:
+        self.pages.refresh()
+
+    def _frame_loop(self) -> None:
+        """Send each page a frame when the picture or what is drawn on it changed."""
+        while self._running:
+            began = time.monotonic()
+            try:
+                frame = self.live.latest()
+            except DeviceUnavailable as error:
+                self.report_all(str(error))
+                time.sleep(0.5)
+                continue
+            if frame is not None:
+                try:
+                    self.frames_sent += self.pages.send_frame(frame.image)
+                except Exception:  # one bad frame must not end the live view
+                    log.exception("could not draw a frame")
+            time.sleep(max(0.0, 1.0 / self.fps - (time.monotonic() - began)))
+
+    def stop(self) -> None:
+        self._running = False
+        self._frame_thread.join(timeout=5)
+        self.worker.shutdown()
+        self.server.stop()

@@ -1,0 +1,111 @@
+"""The control lock and the one-action slot, and the guard every console callback goes through.
+
+One client controls; the others observe. Losing control (release, disconnect — the websocket
+heartbeat included —, an e-stop, a fault) runs the `on_stop` hooks at once, which end Auto-run
+and drop whatever was queued. The action slot is claimed in the callback where a request
+arrives, before any work is queued, so two Execute messages back to back give one push.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from perception.errors import USER_ERRORS
+
+from ..actions import ActionError
+from ..engine import EngineBusy
+
+log = logging.getLogger("mword.console")
+
+
+class BadMessage(ActionError):
+    """A message from a client that no page of ours sends (wrong type, out of range, ...)."""
+
+
+class ControlLock:
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._holder: int | None = None
+        self.on_stop: list[Callable[[str], None]] = []  # end Auto-run, drop queued work (why)
+
+    @property
+    def holder(self) -> int | None:
+        return self._holder
+
+    def holds(self, client_id: int | None) -> bool:
+        return client_id is not None and self._holder == client_id
+
+    def take(self, client_id: int) -> None:
+        with self._lock:
+            if self._holder is not None and self._holder != client_id:
+                raise ActionError(f"client {self._holder} has control; ask them to release it")
+            self._holder = client_id
+
+    def lose(self, client_id: int | None, why: str) -> None:
+        """`client_id` loses control (None: whoever holds it), e.g. on disconnect or e-stop."""
+        with self._lock:
+            holder = self._holder
+            if holder is None or (client_id is not None and holder != client_id):
+                return
+            self._holder = None
+        self.interrupt(f"client {holder} lost control: {why}")
+
+    def interrupt(self, why: str) -> None:
+        """End Auto-run and drop queued work, keeping control where it is (e-stop, fault)."""
+        for hook in self.on_stop:
+            hook(why)
+
+
+class ActionSlot:
+    """At most one robot action queued or running. `claim` never blocks."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.what: str | None = None
+
+    def claim(self, what: str) -> None:
+        if not self._lock.acquire(blocking=False):
+            raise EngineBusy(f"busy ({self.what}): wait for it to finish")
+        self.what = what
+
+    def release(self) -> None:
+        self.what = None
+        self._lock.release()
+
+    @property
+    def busy(self) -> bool:
+        return self._lock.locked()
+
+
+Notify = Callable[[Any, str, str, str], None]  # (client, title, body, colour)
+
+
+def guarded(handler: Callable[[Any], None], control: ControlLock, notify: Notify, after: Callable[[], None],
+            needs_control: bool = True, revert: Callable[[Any], None] | None = None) -> Callable[[Any], None]:
+    """A GUI callback: control check, then the handler; a refused or bad input is reverted on the
+    client's handle, an expected error becomes a notification to the client that caused it, a
+    bad message is also logged, and anything else is logged with its traceback — the server lives."""
+
+    def callback(event: Any) -> None:
+        try:
+            if needs_control and not control.holds(event.client_id):
+                raise ActionError("you are observing: press 'Take control' to act")
+            handler(event)
+        except BadMessage as error:
+            log.warning("bad message from client %s: %s", event.client_id, error)
+            if revert is not None:
+                revert(event)
+            notify(event.client, "Bad input", str(error), "red")
+        except USER_ERRORS as error:
+            if revert is not None:
+                revert(event)
+            notify(event.client, "Not done", str(error), "red")
+        except Exception as error:
+            log.exception("console callback failed")
+            notify(event.client, "Unexpected error", f"{type(error).__name__}: {error}", "red")
+        after()
+
+    return callback

@@ -1,0 +1,154 @@
+"""One client's panel: its own widgets (viser's `client.gui`), so what a page shows and which
+inputs it enables are that page's alone. The console wires the callbacks and decides the state;
+this module only builds the widgets and applies a `PanelView` to them, sending only changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import viser
+import viser.uplot
+
+from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
+
+from .settings import TASKS, TrialSettings
+
+SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
+LAYERS = (("heatmap", "Heatmap"), ("arrows", "Per-block arrows"), ("center_block", "Centre block"),
+          ("com", "Centre of mass"), ("action", "Proposal / plan"))
+SHORTCUTS = "**Keys:** Enter = Execute · Esc = cancel clicks"
+
+
+@dataclass(frozen=True)
+class PanelView:
+    """What one page should show now."""
+
+    banner: str
+    status: str
+    steps_table: str
+    settings: dict[str, Any]
+    auto_run: bool
+    controlling: bool
+    someone_controls: bool
+    busy: bool
+    estop: bool
+    can_execute: bool
+
+
+def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
+    colour = f"rgb({bgr[2]},{bgr[1]},{bgr[0]})"
+    return (f'<div style="display:flex;gap:6px;align-items:center;font-size:0.85em">'
+            f'<span style="width:14px;height:14px;background:{colour};border:1px solid #333;'
+            f'flex:none"></span>{label}</div>')
+
+
+class ClientPanel:
+    def __init__(self, client: viser.ClientHandle, settings: TrialSettings, actors: tuple[str, ...],
+                 sim: bool) -> None:
+        self.client = client
+        gui = client.gui
+        self._sent: dict[tuple[int, str], Any] = {}
+        self.banner = gui.add_html("")
+        self.estop = gui.add_button("E-STOP", color="red", hint="Stop robot motion now (anyone may press it)")
+        self.release_estop = gui.add_button("Release e-stop / recover", color="orange")
+        self.take = gui.add_button("Take control", color="violet")
+        self.release = gui.add_button("Release control", color="gray")
+        self.status = gui.add_markdown("")
+        self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
+        self.plot = gui.add_uplot(
+            self.series_data([], settings.max_steps, settings.target_rc),
+            (viser.uplot.Series(label="step"),
+             viser.uplot.Series(label="this trial", stroke="#d62728", width=2),
+             viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
+             viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
+             viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0))),
+            title="Relative coverage (rC) per step", aspect=2.0,
+            scales={"x": viser.uplot.Scale(time=False, auto=True),
+                    "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05))},
+            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)),
+                  viser.uplot.Axis(label="rC")))
+        with gui.add_folder("Trial"):
+            self.inputs: dict[str, Any] = {
+                "actor": gui.add_dropdown("Actor", actors, initial_value=settings.actor),
+                "task": gui.add_dropdown("Task", TASKS, initial_value=settings.task, visible=sim),
+                "seed": gui.add_number("Seed", settings.seed, min=0, step=1, visible=sim),
+                "stretch_px": gui.add_number("Stretch (px)", settings.stretch_px, min=10.0, max=400.0, step=5.0,
+                                             hint="Fixed push distance shared by the human and mWORD"),
+                "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=200, step=1),
+                "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
+            }
+            self.capture = gui.add_button("Capture flat reference", visible=not sim)
+            self.start = gui.add_button("Start trial (reset / crumple)", color="blue")
+            self.execute = gui.add_button("Execute", color="green")
+            self.cancel = gui.add_button("Cancel clicks", color="gray")
+            self.auto = gui.add_checkbox("Auto-run policy", False)
+            gui.add_markdown(SHORTCUTS)
+        self.steps = gui.add_markdown("")
+        self.pair_folder = gui.add_folder("Side by side", expand_by_default=False)
+        with gui.add_folder("Overlay (this page only)", expand_by_default=False):
+            self.layers = {name: gui.add_checkbox(label, True) for name, label in LAYERS}
+            gui.add_html("".join(_html_swatch(label, colour) for label, colour in LEGEND))
+            gui.add_image(colour_bar()[..., ::-1], label=None, format="png")
+            gui.add_markdown(f"_Heatmap: wrinkle magnitude on a fixed scale, 0 (no tint) → "
+                             f"{HEATMAP_FULL_SCALE:g} (yellow)._")
+        with gui.add_folder("View", expand_by_default=False):
+            self.reset_view = gui.add_button("Reset view", color="gray")
+        self.enter = gui.add_command("Execute", hotkey="enter", description="Execute the planned push")
+        self.escape = gui.add_command("Cancel clicks", hotkey="escape", description="Forget the clicks")
+
+    @staticmethod
+    def series_data(current: list[float], max_steps: int, target: float,
+                    arms: tuple[list[float], ...] = ()) -> tuple[np.ndarray, ...]:
+        """x = step numbers 0..n (at least the step budget, growing past it), the trial's rC, up
+        to two pair arms (not padded past their end) and the target line."""
+        length = max([len(current), *[len(a) for a in arms], max_steps + 1])
+
+        def padded(values: list[float]) -> np.ndarray:
+            return np.array(list(values) + [np.nan] * (length - len(values)), float)
+
+        arm_series = [padded(a) for a in arms[:2]] + [np.full(length, np.nan)] * (2 - len(arms[:2]))
+        return (np.arange(length, dtype=float), padded(current), *arm_series, np.full(length, target))
+
+    def update(self, handle: Any, attribute: str, value: Any) -> None:
+        """Send a property only when it changed (every assignment is a websocket message)."""
+        key = (id(handle), attribute)
+        if self._sent.get(key, object()) != value:
+            self._sent[key] = value
+            setattr(handle, attribute, value)
+
+    def show(self, view: PanelView) -> None:
+        self.update(self.banner, "content", view.banner)
+        self.update(self.status, "content", view.status)
+        self.update(self.progress, "visible", view.busy)
+        self.update(self.steps, "content", view.steps_table)
+        observer = not view.controlling
+        for name, handle in self.inputs.items():
+            self.revert(name, view.settings[name])
+            self.update(handle, "disabled", observer or view.busy)
+        self.update(self.auto, "disabled", observer or view.estop)
+        self.revert_auto(view.auto_run)
+        self.update(self.start, "disabled", observer or view.busy or view.estop)
+        self.update(self.capture, "disabled", observer or view.busy or view.estop)
+        self.update(self.execute, "disabled", observer or not view.can_execute)
+        self.update(self.cancel, "disabled", observer)
+        self.update(self.take, "disabled", view.someone_controls)
+        self.update(self.release, "disabled", observer)
+        self.update(self.release_estop, "disabled", observer or not view.estop)
+        self.update(self.estop, "label", "E-STOP (engaged)" if view.estop else "E-STOP")
+
+    def revert(self, name: str, value: Any) -> None:
+        handle = self.inputs[name]
+        if handle.value != value:
+            handle.value = value
+
+    def revert_auto(self, value: bool) -> None:
+        if self.auto.value != value:
+            self.auto.value = value
+
+    def plot_data(self, data: tuple[np.ndarray, ...]) -> None:
+        old = self.plot.data
+        if len(old) != len(data) or not all(np.array_equal(a, b, equal_nan=True) for a, b in zip(old, data)):
+            self.plot.data = data

@@ -1,0 +1,55 @@
+"""The trial settings the controller sets and every page shows: the committed values live here,
+not in any page's widgets, and every edit is checked before it is committed.
+
+viser applies a GUI update to its own copy of the value before our callback runs, casting it
+(a number sent for a dropdown becomes a string) and without enforcing min/max; so each edit is
+validated here, and refused edits are reverted on the page from these values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from .control import BadMessage
+
+TASKS = ("easy", "hard")
+
+
+@dataclass
+class TrialSettings:
+    actor: str
+    task: str
+    seed: int
+    stretch_px: float
+    max_steps: int
+    target_rc: float
+
+    def set(self, name: str, value: Any, actors: tuple[str, ...]) -> None:
+        """Validate one edit and commit it; raises BadMessage naming the field."""
+        setattr(self, name, _check(name, value, actors))
+
+    def values(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+LIMITS = {"seed": (0, 2**31 - 1), "stretch_px": (10.0, 400.0), "max_steps": (1, 200), "target_rc": (0.5, 1.0)}
+
+
+def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
+    if name in ("actor", "task"):
+        options = actors if name == "actor" else TASKS
+        if not isinstance(value, str) or value not in options:
+            raise BadMessage(f"{name} must be one of {', '.join(options)}, not {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise BadMessage(f"{name} must be a finite number, not {value!r}")
+    low, high = LIMITS[name]
+    if not low <= value <= high:
+        raise BadMessage(f"{name} must be between {low} and {high}, not {value}")
+    if name in ("seed", "max_steps"):
+        if value != int(value):
+            raise BadMessage(f"{name} must be a whole number, not {value}")
+        return int(value)
+    return float(value)

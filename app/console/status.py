@@ -1,0 +1,86 @@
+"""The status strip and the control banner: what every operator needs at a glance, as text.
+
+Pure functions of a `StatusFacts` snapshot, so the wording is tested without a browser.
+"""
+
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass
+
+HINTS = {
+    "start": "Press **Start trial** to reset the cloth and record step 0.",
+    "first": "**1.** Click the operation point on the cloth.",
+    "second": "**2.** Click the direction to push (the length is the stretch distance). Esc cancels.",
+    "ready": "**3.** Press **Execute** (Enter) to push — or click again to re-plan. Esc cancels.",
+    "policy": "Press **Execute** (Enter) for {actor}'s proposal (red arrow), or turn on **Auto-run**.",
+    "busy": "Wait: {busy}.",
+    "stopped": "The trial has stopped. **Start trial** begins a new one.",
+    "estop": "E-STOP engaged. **Release e-stop** when it is safe.",
+}
+
+
+@dataclass(frozen=True)
+class StatusFacts:
+    viewer: int  # the client this text is for
+    controller: int | None
+    robot: str
+    moving_s: float | None  # seconds since the current push began
+    busy: str | None  # what the console is doing (building a task, pushing, ...)
+    actor: str
+    step: int | None
+    max_steps: int
+    relative: float | None
+    target: float
+    stop_reason: str | None
+    estop: bool
+    stage: str  # key of HINTS
+    message: str | None  # for this client only
+
+
+BANNER = ('<div style="padding:8px 10px;border-radius:6px;font-weight:700;font-size:1.1em;'
+          'background:{background};color:{colour}">{text}</div>')
+
+
+def banner(facts: StatusFacts) -> str:
+    """HTML: whose the console is, on every page; the e-stop above everything."""
+    if facts.estop:
+        text, background, colour = "E-STOP ENGAGED — the robot will not move until released", "#c92a2a", "#fff"
+    elif facts.controller == facts.viewer:
+        text, background, colour = "You have control", "#2b8a3e", "#fff"
+    elif facts.controller is None:
+        text, background, colour = "Observing — nobody has control (press Take control)", "#e9ecef", "#212529"
+    else:
+        text, background, colour = f"Observing — client {facts.controller} has control", "#e9ecef", "#212529"
+    return BANNER.format(text=text, background=background, colour=colour)
+
+
+def short_reason(reason: str) -> str:
+    """The stop reason in one short line; the first clause is the reason, the rest detail."""
+    head = reason.split(":", 1)[0]
+    return head if len(reason) > 60 else reason
+
+
+def strip(facts: StatusFacts) -> str:
+    robot = facts.robot
+    if facts.moving_s is not None:
+        robot = f"moving {facts.moving_s:.1f} s"
+    elif facts.busy:
+        robot = f"{robot} · {facts.busy}"
+    lines = [f"**You are client {facts.viewer}** · **Robot:** {robot} · **Actor:** {facts.actor}"]
+    if facts.step is not None:
+        progress = f"**Step {facts.step} of {facts.max_steps}**"
+        if facts.relative is not None:
+            progress += f" · rC {facts.relative:.3f} → target {facts.target:.3f}"
+        lines.append(progress)
+    else:
+        lines.append("**No trial running**")
+    if facts.stop_reason:
+        lines.append(f"**Stopped:** {html.escape(short_reason(facts.stop_reason))}")
+    lines.append(hint(facts))
+    return "  \n".join(lines)
+
+
+def hint(facts: StatusFacts) -> str:
+    stage = "estop" if facts.estop else ("busy" if facts.busy else facts.stage)
+    return "_" + HINTS[stage].format(actor=facts.actor, busy=facts.busy or "") + "_"

@@ -1,0 +1,186 @@
+"""What the console asks of the engine: start a trial, one push, Auto-run, the next pair arm.
+
+Each runs on the worker behind the action slot. Plans carry the observation they were made
+from; a plan whose picture has since changed is refused, never replayed on a different cloth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from ..actions import ActionError, PixelAction
+from ..engine import StopRule, TrialConfig, TrialEngine
+from ..pairing import TrialPair
+from ..policies import HUMAN, make_policy
+from .settings import TrialSettings
+
+
+@dataclass
+class Plan:
+    """An action and the observation it was planned on."""
+
+    action: PixelAction
+    observation: Any
+
+
+@dataclass
+class ConsoleState:
+    settings: TrialSettings
+    pending: tuple[float, float] | None = None
+    second: tuple[float, float] | None = None
+    planned: Plan | None = None
+    proposal: Plan | None = None
+    auto_run: bool = False
+    estop: bool = False
+    moving_since: float | None = None
+    rows: list[str] = field(default_factory=list)  # the steps table, one markdown row per step
+    pair: TrialPair | None = None
+
+    def clear_clicks(self) -> None:
+        self.pending, self.second, self.planned = None, None, None
+
+
+class TrialOps:
+    def __init__(self, engine: TrialEngine, state: ConsoleState, lock: threading.RLock,
+                 report: Callable[[str], None], changed: Callable[[], None],
+                 holds: Callable[[int | None], bool]) -> None:
+        self.engine, self.state, self.lock = engine, state, lock
+        self.report, self.changed, self.holds = report, changed, holds
+
+    @property
+    def sim(self) -> bool:
+        return self.engine.tasks is not None
+
+    def trial_config(self) -> TrialConfig:
+        """The panel's stretch and stop rule, read at trial start so a trial keeps one."""
+        s, mword = self.state.settings, self.engine.config.mword
+        stretch = dataclasses.replace(mword.stretch, fixed_px=s.stretch_px)
+        return dataclasses.replace(self.engine.config, mword=dataclasses.replace(mword, stretch=stretch),
+                                   stop=StopRule(s.target_rc, s.max_steps))
+
+    def new_trial(self) -> None:
+        with self.lock:
+            self.state.clear_clicks()
+            self.state.proposal, self.state.rows = None, []
+        self.changed()
+
+    def start(self) -> None:
+        s = self.state.settings
+        self.new_trial()
+        self.engine.config = self.trial_config()
+        self.engine.start_trial(s.actor, s.task if self.sim else None, s.seed if self.sim else None)
+        self.after_step(None)
+        self.report(f"trial started: {s.actor}" + (f", {s.task} seed {s.seed}" if self.sim else ""))
+
+    def plan_for_execute(self) -> Plan:
+        """The action Execute would send, checked against the current picture (caller's thread)."""
+        with self.lock:
+            plan = self.state.planned if self.state.settings.actor == HUMAN else self.state.proposal
+        if plan is None:
+            raise ActionError("nothing to execute: click the operation point, then the direction"
+                              if self.state.settings.actor == HUMAN else "no proposal yet: start a trial")
+        if plan.observation is not self.engine.last:
+            raise ActionError("the picture changed since this plan was made: plan again")
+        return plan
+
+    def push(self, plan: Plan) -> None:
+        if plan.observation is not self.engine.last:
+            raise ActionError("the picture changed since this plan was made: plan again")
+        with self.lock:
+            self.state.moving_since = time.monotonic()
+        self.changed()
+        try:
+            record = self.engine.execute(plan.action)
+        finally:
+            with self.lock:
+                self.state.moving_since = None
+        self.after_step(record)
+        metres = record["action"]["metres"]
+        shortened = (f" (push shortened to {metres['distance'] * 100:.1f} of "
+                     f"{metres['requested_distance'] * 100:.1f} cm to stay in reach)"
+                     if metres["distance"] < metres["requested_distance"] else "")
+        self.report(f"step {record['step']}: rC {record['relative_coverage'] or 0:.3f}{shortened}")
+
+    def auto_run(self, owner: int) -> None:
+        """The policy acts until the stop rule, or until Auto-run is off, control changes hands
+        or the e-stop is pressed (checked before every push)."""
+        policy = make_policy(self.state.settings.actor, self.engine.config.mword)
+
+        def keep_going() -> bool:
+            return self.state.auto_run and not self.state.estop and self.holds(owner)
+
+        def on_step(record: dict[str, Any]) -> None:
+            self.after_step(record)
+            self.changed()
+
+        with self.lock:
+            self.state.moving_since = time.monotonic()
+        try:
+            reason = self.engine.run_policy(policy, should_continue=keep_going, on_step=on_step)
+        finally:
+            with self.lock:
+                self.state.auto_run, self.state.moving_since = False, None
+        self.update_proposal()
+        self.report(f"auto-run ended: {reason}")
+
+    def after_step(self, record: dict[str, Any] | None) -> None:
+        if record is not None:
+            self.add_row(record)
+        else:
+            first = self.engine.trial
+            if first is not None:
+                with self.lock:
+                    self.state.rows = [f"| 0 | start | {self.engine.relative(first.coverages[0]) or 0:.3f} | |"]
+        with self.lock:
+            self.state.clear_clicks()
+            if self.state.auto_run:
+                self.state.moving_since = time.monotonic()
+        self.update_proposal()
+
+    def add_row(self, record: dict[str, Any]) -> None:
+        robot = record.get("robot") or {}
+        notes = [n for n in (
+            "⛔ e-stopped" if record.get("estopped") else None,
+            f"fault: {record['fault']}" if record.get("fault") else None,
+            "shortened" if record["action"] and record["action"]["metres"]
+            and record["action"]["metres"]["distance"] < record["action"]["metres"]["requested_distance"] else None,
+            robot.get("message") if robot.get("message") not in (None, "pushed") else None) if n]
+        with self.lock:
+            self.state.rows.append(f"| {record['step']} | {record['policy']} | "
+                                   f"{record['relative_coverage'] or 0:.3f} | {html.escape('; '.join(notes))} |")
+
+    def update_proposal(self) -> None:
+        with self.lock:
+            self.state.proposal = None
+            actor, last = self.state.settings.actor, self.engine.last
+            if actor == HUMAN or last is None or last.result is None or self.engine.trial is None:
+                return
+            try:
+                action = self.engine.propose(make_policy(actor, self.engine.config.mword))
+            except ActionError as error:
+                self.report(str(error))
+                return
+            self.state.proposal = Plan(action, last)
+
+    def pair_next(self, order: str) -> None:
+        s = self.state.settings
+        if self.state.pair is None or self.state.pair.done:
+            first, second = (part.strip() for part in order.split("→"))
+            self.state.pair = TrialPair(self.engine, s.task if self.sim else None, s.seed if self.sim else None,
+                                        (first, second))
+        self.new_trial()
+        self.engine.config = self.trial_config()
+        pair = self.state.pair
+        actor = pair.next_arm()
+        if actor is None:
+            self.report("pair finished: both arms are in the table and the plot")
+            return
+        with self.lock:
+            s.actor = actor
+        self.after_step(None)
+        self.report(f"pair arm {len(pair.arms) + 1}: {actor} on the same initial state")

@@ -1,0 +1,143 @@
+"""One session step as the replay shows it: the stored frame with mWORD's analysis re-run on it
+(with the session's own config), the action taken from it (recorded in the next step) in its
+actor's colour, the actor's name on the image, and the step's facts in one line.
+
+A frame that is missing, unreadable or outside the session folder becomes a placeholder with the
+reason, so one bad file never makes a whole session unviewable. Older sessions (no per-step
+`estopped`, no `outcome` in the header) read the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from perception import MwordConfig, OverlayLayers, PerceptionError, analyze, draw_overlay
+from perception.overlay import BLACK, WHITE, actor_colour, draw_action
+
+from ..session import Session
+
+LAYERS = OverlayLayers(action=False)
+
+
+@dataclass(frozen=True)
+class ReplayStep:
+    image: np.ndarray  # BGR, overlay drawn
+    text: str  # the step's facts, one line
+
+
+def session_config(session: Session) -> MwordConfig:
+    try:
+        return MwordConfig.from_dict(session.header.get("config", {}).get("mword", {}))
+    except (PerceptionError, TypeError, KeyError, ValueError):
+        return MwordConfig()
+
+
+def image_size(session: Session) -> tuple[int, int]:
+    intrinsics = session.header.get("camera", {}).get("intrinsics", {})
+    return int(intrinsics.get("width", 720)), int(intrinsics.get("height", 720))
+
+
+def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
+    width, height = size
+    image = np.full((height, width, 3), 60, np.uint8)
+    cv2.putText(image, "frame unavailable", (20, height // 2 - 10), cv2.FONT_HERSHEY_SIMPLEX, 1.0, WHITE, 2,
+                cv2.LINE_AA)
+    cv2.putText(image, reason[:60], (20, height // 2 + 30), cv2.FONT_HERSHEY_SIMPLEX, 0.55, WHITE, 1, cv2.LINE_AA)
+    return image
+
+
+def load_frame(session: Session, step: dict[str, Any]) -> tuple[np.ndarray | None, str]:
+    """The step's frame, read only from inside the session folder; else None and why."""
+    frame = step.get("frame")
+    if not isinstance(frame, str):
+        return None, "no frame recorded"
+    folder = Path(session.folder).resolve()
+    path = (folder / frame).resolve()
+    if not path.is_relative_to(folder):
+        return None, f"frame path {frame!r} is outside the session"
+    try:
+        data = np.fromfile(path, np.uint8)
+    except OSError as error:
+        return None, f"{frame}: {error.strerror or error}"
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    return (image, "") if image is not None else (None, f"{frame}: not a readable image")
+
+
+def label(image: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
+    """The actor's name on the image, in its colour, on a dark band."""
+    cv2.rectangle(image, (0, 0), (min(image.shape[1], 14 + 15 * len(text)), 38), BLACK, -1)
+    cv2.putText(image, text, (8, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.85, colour, 2, cv2.LINE_AA)
+
+
+def step_facts(session: Session, index: int) -> str:
+    steps = session.steps
+    step = steps[index]
+    parts = [f"step {step['step']} of {len(steps) - 1}", f"coverage {step['coverage']:.4f}"]
+    if step.get("relative_coverage") is not None:
+        parts.append(f"rC {step['relative_coverage']:.3f}")
+    if step.get("ended"):
+        try:
+            parts.append(datetime.fromisoformat(step["ended"]).strftime("%H:%M:%S"))
+        except (TypeError, ValueError):
+            pass
+    metres = ((step.get("action") or {}).get("metres") or {})
+    if metres.get("requested_distance") and metres.get("distance", 0) < metres["requested_distance"]:
+        parts.append(f"push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm")
+    if step.get("estopped"):
+        parts.append("⛔ E-STOPPED")
+    message = (step.get("robot") or {}).get("message")
+    if message and message != "pushed":
+        parts.append(f"robot: {message}")
+    if step.get("fault"):
+        parts.append(f"fault: {step['fault']}")
+    taken = steps[index + 1] if index + 1 < len(steps) else None
+    if taken and taken.get("action"):
+        start = taken["action"]["pixels"]["start"]
+        parts.append(f"next: {taken.get('policy')} push from ({start[0]:.0f}, {start[1]:.0f})")
+    elif taken is None:
+        outcome = session.header.get("outcome") or {}
+        parts.append(f"end: {outcome.get('stop_reason') or 'no stop reason recorded'}")
+    return " · ".join(parts)
+
+
+def actor_of(session: Session, index: int) -> str:
+    """Who acts from this frame: the next step's actor, else the session's."""
+    steps = session.steps
+    if index + 1 < len(steps) and steps[index + 1].get("policy"):
+        return str(steps[index + 1]["policy"])
+    return str(session.header.get("policy", "?"))
+
+
+def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep:
+    step = session.steps[index]
+    image, problem = load_frame(session, step)
+    if image is None:
+        return ReplayStep(placeholder(image_size(session), problem), step_facts(session, index) + f" · {problem}")
+    try:
+        image = draw_overlay(image, analyze(image, config), LAYERS)
+    except PerceptionError:
+        pass  # no cloth in view: show the frame as it was
+    taken = session.steps[index + 1].get("action") if index + 1 < len(session.steps) else None
+    actor = actor_of(session, index)
+    if taken:
+        draw_action(image, taken["pixels"]["start"], taken["pixels"]["end"], actor)
+    label(image, actor, actor_colour(actor))
+    return ReplayStep(image, step_facts(session, index))
+
+
+def session_title(session: Session) -> str:
+    header = session.header
+    where = f"{header.get('task')} seed {header.get('seed')}" if header.get("task") else header.get("backend", "")
+    pair = f" · pair {header['pair_id']} arm {header.get('pair_arm')}" if header.get("pair_id") else ""
+    return f"{header.get('policy')} · {where} · {header.get('id')}{pair}"
+
+
+def relatives(session: Session) -> list[float]:
+    """rC per step; a finished arm ends where it ended (no padding)."""
+    return [float(s.get("relative_coverage") or 0.0) for s in session.steps]
