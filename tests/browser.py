@@ -21,12 +21,12 @@ def wait_for(condition: Callable[[], object], timeout: float = 20.0, what: str =
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
-def pixel_to_page(page, client, pixel, width, height, render_w, render_h):
-    """Page coordinates of image pixel (u, v) for a client looking straight down at the image."""
+def pixel_to_page(page, client, pixel, layout, k: int = 0):
+    """Page coordinates of image k's pixel (u, v) for a client looking straight down at the images."""
     canvas = page.locator("canvas").first.bounding_box()
     camera = client.camera
-    x = (pixel[0] / width - 0.5) * render_w
-    y = -(pixel[1] / height - 0.5) * render_h  # node y = −world y
+    x = layout.position(k)[0] + (pixel[0] / layout.width - 0.5) * layout.render_w
+    y = -(pixel[1] / layout.height - 0.5) * layout.render_h  # node y = −world y
     distance = camera.position[2]
     half_h = distance * math.tan(camera.fov / 2)
     half_w = half_h * canvas["width"] / canvas["height"]

@@ -1,18 +1,23 @@
-"""End to end in real headless Chromium: frame on screen, human clicks, Execute, session log."""
+"""The console end to end in real headless Chromium (one shared browser and console; short
+trials): clicks, Execute, the session log, the control lock as pages see it, per-page messages,
+the e-stop, Auto-run to the stop rule and losing control mid-run."""
 
 import json
 
+import cv2
 import numpy as np
 import pytest
+from playwright.sync_api import expect
 
 from app.backends import sim_backend
 from app.console import Console
-from app.engine import TrialEngine
+from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.live import LiveCamera
 
 from .browser import pixel_to_page, wait_for
 
 IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
+START = "Start trial (reset / crumple)"
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +25,8 @@ def console(tmp_path_factory):
     backend = sim_backend()
     backend.camera = LiveCamera(backend.camera)
     sessions = tmp_path_factory.mktemp("sessions")
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name, sessions_root=sessions,
-                         tasks=backend.tasks)
+    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
+                         TrialConfig(stop=StopRule(max_steps=2)), sessions, backend.tasks)
     backend.tasks.load("easy", 1)
     engine.observe()
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 1, actor="human")
@@ -31,26 +36,52 @@ def console(tmp_path_factory):
     backend.close()
 
 
-def open_page(browser, console):
-    before = set(console.server.get_clients())
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+@pytest.fixture(autouse=True)
+def released(console):
+    """Every test starts with nobody in control, the e-stop released and the actor human."""
+    yield
+    console.control.lose(None, "test over")
+    if console.state.estop:
+        console.backend.robot.reset_stop()
+        console.state.estop = False
+    wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the console idle")
+    console.state.settings.actor = "human"
+    console.state.settings.max_steps = 2
+
+
+def open_page(browser, console, width=1280, height=800):
+    before = set(console.pages.pages)
+    page = browser.new_page(viewport={"width": width, "height": height})
     images = []
     page.on("websocket", lambda socket: socket.on(
         "framereceived", lambda payload: images.append(len(payload)) if len(payload) > IMAGE_BYTES else None))
     page.goto(f"http://127.0.0.1:{console.server.get_port()}")
-    new = wait_for(lambda: sorted(set(console.server.get_clients()) - before), what="a new client")
-    client = console.server.get_clients()[new[0]]
+    new = wait_for(lambda: sorted(set(console.pages.pages) - before), what="a new page")
+    client = console.pages.pages[new[0]].client
     page.locator("canvas").first.wait_for()
     deadline = page.evaluate("Date.now()") + 20_000
     while not images and page.evaluate("Date.now()") < deadline:
         page.wait_for_timeout(100)  # Playwright dispatches websocket events while waiting
     assert images, "no camera frame reached the browser"
-    page.wait_for_timeout(1500)  # the image texture is decoded and on screen
+    page.wait_for_timeout(1200)  # the texture decoded and on screen, the view fitted
     return page, client
 
 
+def take_control(page, console, client):
+    page.get_by_role("button", name="Take control").click()
+    wait_for(lambda: console.control.holds(client.client_id), what="control taken")
+
+
+def start_trial(page, console):
+    trial = console.engine.trial
+    page.get_by_role("button", name=START).click()
+    wait_for(lambda: console.engine.trial is not trial and console.engine.trial is not None
+             and not console.worker.slot.busy, timeout=60, what="a new trial at step 0")
+    page.wait_for_timeout(500)
+
+
 def click_pixel(page, console, client, pixel):
-    x, y = pixel_to_page(page, client, pixel, console.width, console.height, console.render_w, console.render_h)
+    x, y = pixel_to_page(page, client, pixel, console.layout)
     page.mouse.click(x, y)
 
 
@@ -61,55 +92,156 @@ def steps_of(console):
 
 def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, console):
     page, client = open_page(browser, console)
-    page.get_by_role("button", name="Take control").click()
-    wait_for(lambda: console.state.controller == client.client_id, what="control taken")
-    page.get_by_role("button", name="Start trial (reset / crumple)").click()
-    wait_for(lambda: console.engine.trial is not None and len(console.engine.trial.coverages) == 1, what="step 0")
-    page.wait_for_timeout(1000)
-
+    take_control(page, console, client)
+    start_trial(page, console)
     result = console.engine.last.result
     first = result.operation_point
     direction = np.array(result.stretch_direction)
-    second = tuple(np.add(first, direction * 60))
     click_pixel(page, console, client, first)
-    pending = wait_for(lambda: console.state.clicks.pending, what="the pending first click")
+    pending = wait_for(lambda: console.state.pending, what="the pending first click")
     assert np.allclose(pending, first, atol=2.0)
     page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
-    click_pixel(page, console, client, second)
-    planned = wait_for(lambda: console.state.clicks.planned, what="the planned action")
+    click_pixel(page, console, client, tuple(np.add(first, direction * 60)))
+    planned = wait_for(lambda: console.state.planned, what="the planned action").action
     assert np.allclose(planned.start, first, atol=2.0)
-    assert np.allclose(np.subtract(planned.end, planned.start), direction * console.engine.config.stretch_px, atol=4.0)
-
-    page.get_by_role("button", name="Execute").click()
+    assert np.allclose(np.subtract(planned.end, planned.start), direction * console.engine.config.stretch_px,
+                       atol=4.0)
+    assert console.state.second is not None  # the second click is marked too
+    page.keyboard.press("Enter")  # the documented shortcut for Execute
     wait_for(lambda: len(steps_of(console)) == 2, timeout=30, what="step 1 in the session log")
     step = steps_of(console)[1]
     assert step["policy"] == "human"
     assert np.allclose(step["action"]["pixels"]["start"], first, atol=2.0)
-    assert step["coverage"] > 0 and step["relative_coverage"] > 0
     assert (console.engine.trial.folder / step["frame"]).is_file()
     assert step["coverage"] != steps_of(console)[0]["coverage"]
+    assert console.state.pending is None and console.state.planned is None
     page.close()
 
 
-def test_an_observers_clicks_and_buttons_are_ignored(browser, console):
-    controller, _ = open_page(browser, console)
-    controller.get_by_role("button", name="Take control").click()
-    wait_for(lambda: console.state.controller is not None, what="control taken")
-    holder = console.state.controller
+def blue_centroid(image: np.ndarray) -> tuple[float, float]:
+    blue, green, red = (image[..., c].astype(int) for c in range(3))
+    ys, xs = np.nonzero((blue > 120) & (blue > red + 60) & (blue > green + 30))
+    return xs.mean(), ys.mean()
+
+
+@pytest.mark.parametrize("size", [(1100, 700)])
+def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, console, size):
+    page, client = open_page(browser, console, *size)
+    take_control(page, console, client)
+    start_trial(page, console)
+    page.get_by_text("Overlay (this page only)").click()
+    for label in ("Heatmap", "Per-block arrows", "Centre block", "Centre of mass", "Proposal / plan"):
+        page.get_by_label(label).uncheck()
+    for close in page.locator("button.mantine-Notification-closeButton").all():
+        close.click()  # the browser's own toasts (software WebGL) cover part of the image
+    page.wait_for_timeout(1200)
+    shot = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
+    canvas = page.locator("canvas").first.bounding_box()
+    assert canvas["width"] < size[0] - 300  # the image sits beside the docked panel, not under it
+    x0, y0 = int(canvas["x"]), int(canvas["y"])
+    x, y = blue_centroid(shot[y0: y0 + int(canvas["height"]), x0: x0 + int(canvas["width"])])
+    page.mouse.click(x0 + x, y0 + y)
+    pending = wait_for(lambda: console.state.pending, what="the first click")
+    centre = blue_centroid(console.engine.last.frame.image)
+    assert np.hypot(pending[0] - centre[0], pending[1] - centre[1]) < 4.0
+    page.close()
+
+
+def test_an_observer_cannot_change_settings_or_move_the_robot_and_sees_why(browser, console):
+    controller, controller_client = open_page(browser, console)
+    take_control(controller, console, controller_client)
     if console.engine.trial is None:
-        controller.get_by_role("button", name="Start trial (reset / crumple)").click()
-        wait_for(lambda: console.engine.trial is not None, what="a trial")
+        start_trial(controller, console)
     observer, observer_client = open_page(browser, console)
-    steps_before = len(console.engine.trial.coverages)
-    console.state.clicks.clear()
+    assert controller.get_by_text("You have control").is_visible()
+    assert observer.get_by_text(f"Observing — client {controller_client.client_id} has control").is_visible()
+    for name in ("Execute", START, "Release control"):
+        assert observer.get_by_role("button", name=name).is_disabled()
+    for label in ("Seed", "Stretch (px)", "Max steps", "Stop at rC >"):
+        assert observer.get_by_label(label).is_disabled()
+    steps = console.engine.trial.steps
     click_pixel(observer, console, observer_client, console.engine.last.result.operation_point)
-    observer.wait_for_timeout(800)
-    assert console.state.clicks.pending is None
-    observer.get_by_role("button", name="Execute").click()
-    observer.get_by_role("button", name="Take control").click()
-    observer.wait_for_timeout(1000)
-    assert console.state.controller == holder
-    assert len(console.engine.trial.coverages) == steps_before
-    assert "observing" in console.state.message or "holds control" in console.state.message
+    observer.wait_for_timeout(600)
+    assert console.state.pending is None
+    assert observer.get_by_text("you are observing").first.is_visible()  # the observer is told ...
+    assert controller.get_by_text("you are observing").count() == 0  # ... the controller is not
+    assert console.engine.trial.steps == steps and console.control.holds(controller_client.client_id)
     observer.close()
     controller.close()
+
+
+def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(browser, console):
+    controller, client = open_page(browser, console)
+    take_control(controller, console, client)
+    start_trial(controller, console)
+    observer, _ = open_page(browser, console)
+    result = console.engine.last.result
+    click_pixel(controller, console, client, result.operation_point)
+    wait_for(lambda: console.state.pending, what="first click")
+    controller.wait_for_timeout(200)
+    click_pixel(controller, console, client, tuple(np.add(result.operation_point, np.array(result.stretch_direction) * 60)))
+    wait_for(lambda: console.state.planned, what="the plan")
+    controller.get_by_role("button", name="Execute").click()
+    wait_for(lambda: console.state.moving_since is not None, what="the push under way")
+    controller.wait_for_timeout(300)
+    assert controller.get_by_text("moving").first.is_visible()
+    assert controller.get_by_role("button", name="Execute").is_disabled()
+    observer.get_by_role("button", name="E-STOP", exact=True).click()  # anyone may
+    wait_for(lambda: len(steps_of(console)) == 2, timeout=30, what="the interrupted step")
+    step = steps_of(console)[1]
+    assert "e-stop" in step["robot"]["message"]
+    for page in (controller, observer):
+        page.get_by_text("E-STOP ENGAGED").first.wait_for(timeout=5000)
+        assert page.get_by_text("pressed the e-stop").first.is_visible()  # the toast on every page
+    assert "e-stop" in console.state.rows[-1] or "⛔" in console.state.rows[-1]
+    controller.wait_for_timeout(300)
+    assert controller.get_by_role("button", name=START).is_disabled()
+    with pytest.raises(Exception, match="e-stop is engaged"):
+        console.start_trial(type("Event", (), {"client": None, "client_id": client.client_id})())
+    controller.get_by_role("button", name="Release e-stop / recover").click()
+    wait_for(lambda: not console.state.estop, what="the e-stop released")
+    observer.close()
+    controller.close()
+
+
+def choose_actor(page, actor):
+    page.get_by_label("Actor").click()
+    page.get_by_role("option", name=actor, exact=True).click()
+
+
+def test_mword_auto_run_runs_to_the_stop_rule_and_the_plot_counts_steps(browser, console):
+    page, client = open_page(browser, console)
+    take_control(page, console, client)
+    choose_actor(page, "mword")
+    wait_for(lambda: console.state.settings.actor == "mword", what="the actor set")
+    start_trial(page, console)
+    page.get_by_label("Auto-run policy").check()
+    wait_for(lambda: console.engine.trial.stop_reason is not None and not console.worker.slot.busy, timeout=60,
+             what="the stop rule")
+    steps = steps_of(console)
+    assert len(steps) - 1 <= 2 and all(s["policy"] == "mword" for s in steps[1:])
+    assert not console.state.auto_run
+    expect(page.get_by_label("Auto-run policy")).not_to_be_checked()
+    panel = console.pages.pages[client.client_id].panel
+    x = panel.plot.data[0]
+    assert np.array_equal(x, np.arange(len(x))) and len(x) >= 3
+    assert np.allclose(panel.plot.data[1][: len(steps)], [s["relative_coverage"] for s in steps])
+    page.close()
+
+
+def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
+    page, client = open_page(browser, console)
+    take_control(page, console, client)
+    choose_actor(page, "mword")
+    wait_for(lambda: console.state.settings.actor == "mword", what="the actor set")
+    console.state.settings.max_steps = 8
+    start_trial(page, console)
+    page.get_by_label("Auto-run policy").check()
+    wait_for(lambda: console.engine.trial.steps >= 1, timeout=30, what="the first auto step")
+    page.close()
+    wait_for(lambda: console.control.holder is None and not console.state.auto_run, timeout=10,
+             what="control lost and auto-run off")
+    at_loss = console.engine.trial.steps
+    wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the push in flight to end")
+    assert console.engine.trial.steps <= at_loss + 1  # only the push already under way finished
+    assert console.engine.trial.stop_reason is None  # it did not run on to the stop rule

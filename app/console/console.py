@@ -96,6 +96,7 @@ class Console:
         with self.lock:
             was_running = self.state.auto_run
             self.state.auto_run = False
+            self.state.clear_clicks()
         dropped = self.worker.drop()
         if was_running or dropped:
             log.info("auto-run ended / queued action dropped: %s", why)
