@@ -1,4 +1,8 @@
-"""Replay: the viser viewer in real headless Chromium, and the self-contained HTML export."""
+"""Replay: the viser viewer in real headless Chromium, the self-contained HTML export, and
+sessions with missing frames, frame paths outside the folder and hostile text."""
+
+import json
+import shutil
 
 import cv2
 import numpy as np
@@ -8,9 +12,13 @@ from app.backends import sim_backend
 from app.engine import StopRule, TrialConfig, TrialEngine
 from app.policies import make_policy
 from app.replay import ReplayViewer, export_html, render_step
+from app.replay.export import script_json
+from app.replay.steps import session_config
 from app.session import load_session
 
 from .browser import wait_for
+
+HOSTILE = "</script><script>alert(1)</script>"
 
 
 @pytest.fixture(scope="module")
@@ -19,9 +27,9 @@ def sessions(tmp_path_factory):
     backend = sim_backend()
     folders = []
     try:
-        for policy in ("mword", "random"):
+        for policy, steps in (("mword", 2), ("random", 1)):
             engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                                 TrialConfig(stop=StopRule(max_steps=2)), root, backend.tasks)
+                                 TrialConfig(stop=StopRule(max_steps=steps)), root, backend.tasks)
             engine.start_trial(policy, "easy", 0, root / policy)
             engine.run_policy(make_policy(policy, engine.config.mword, 0))
             engine.close()
@@ -40,55 +48,128 @@ def cloth_fraction(image: np.ndarray) -> float:
     return float(np.mean((blue > 120) & (blue > red + 60) & (blue > green + 30)))
 
 
-def test_each_step_shows_its_frame_and_the_action_taken_from_it(sessions):
+def copy_session(folder, tmp_path, name="copy"):
+    target = tmp_path / name
+    shutil.copytree(folder, target)
+    return target
+
+
+def rewrite_steps(folder, change):
+    path = folder / "steps.jsonl"
+    steps = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    change(steps)
+    path.write_text("".join(json.dumps(s) + "\n" for s in steps))
+
+
+def test_each_step_shows_its_frame_the_action_taken_and_the_actor(sessions):
     session = load_session(sessions[0])
-    assert len(session.steps) >= 2
-    first = render_step(session, 0, __import__("perception").MwordConfig())
-    assert "step 0" in first.text and "next: mword push" in first.text
+    first = render_step(session, 0, session_config(session))
+    assert "step 0 of 2" in first.text and "next: mword push" in first.text
+    last = render_step(session, 2, session_config(session))
+    assert "end:" in last.text  # the stop reason (or that none was recorded) on the last step
+    red = (first.image[..., 2] > 200) & (first.image[..., 1] < 60) & (first.image[..., 0] < 60)
+    assert red.sum() > 200  # mWORD's push drawn in red (and its name)
 
 
-def test_the_viewer_streams_step_frames_to_chromium_and_scrubs(browser, sessions):
+def test_a_missing_frame_is_a_placeholder_not_a_dead_session(sessions, tmp_path):
+    folder = copy_session(sessions[0], tmp_path)
+    (folder / "frames" / "0001.jpg").unlink()
+    session = load_session(folder)
+    step = render_step(session, 1, session_config(session))
+    assert "frame unavailable" not in step.text and "0001.jpg" in step.text
+    assert step.image.shape == (720, 720, 3) and step.image.std() < 40  # the grey placeholder
+    assert cloth_fraction(render_step(session, 0, session_config(session)).image) > 0.05  # others still show
+
+
+def test_a_frame_path_outside_the_session_is_not_opened(sessions, tmp_path):
+    folder = copy_session(sessions[0], tmp_path)
+    outside = tmp_path / "secret.jpg"
+    shutil.copy(folder / "frames" / "0000.jpg", outside)
+    rewrite_steps(folder, lambda steps: steps[0].update(frame="../secret.jpg"))
+    step = render_step(load_session(folder), 0, session_config(load_session(folder)))
+    assert "outside the session" in step.text and cloth_fraction(step.image) == 0.0
+
+
+def test_script_json_cannot_close_the_script_element():
+    assert "</" not in script_json({"policy": HOSTILE}) and json.loads(script_json([HOSTILE])) == [HOSTILE]
+
+
+def test_the_export_shows_hostile_session_text_as_text(browser, sessions, tmp_path):
+    folder = copy_session(sessions[1], tmp_path)
+    header = json.loads((folder / "session.json").read_text())
+    (folder / "session.json").write_text(json.dumps({**header, "policy": HOSTILE}))
+    rewrite_steps(folder, lambda steps: steps[-1].update(policy=HOSTILE))
+    out = export_html([folder], tmp_path / "hostile.html")
+    page = browser.new_page()
+    dialogs = []
+    page.on("dialog", lambda dialog: (dialogs.append(dialog.message), dialog.dismiss()))
+    page.goto(out.as_uri())
+    page.wait_for_function("document.getElementById('frame-0').naturalWidth > 0")
+    assert dialogs == []
+    assert HOSTILE in page.inner_text("h3")
+    page.close()
+
+
+def test_the_html_export_steps_plays_and_marks_the_current_step(browser, sessions, tmp_path):
+    out = export_html(sessions, tmp_path / "replay.html")
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(out.as_uri())
+    page.wait_for_function("document.getElementById('frame-0').naturalWidth > 0")
+    assert page.evaluate("document.getElementById('frame-0').getBoundingClientRect().width") > 600
+    first_src = page.get_attribute("#frame-0", "src")
+    assert "step 0 of 2" in page.inner_text("#caption-0")
+    cursor = page.get_attribute("#cursor", "x1")
+    page.click("#next")
+    assert page.get_attribute("#frame-0", "src") != first_src
+    assert page.get_attribute("#cursor", "x1") != cursor
+    page.click("#next")
+    assert "finished at step 1" in page.inner_text("#caption-1")  # the shorter arm is not padded
+    page.click("#previous")
+    page.click("#previous")
+    page.click("#play")
+    wait_for(lambda: (page.wait_for_timeout(100), page.input_value("#step") == "2")[1], timeout=5,
+             what="play to reach the last step")
+    assert page.get_by_text("step", exact=True).count() == 1  # the plot's x-axis title
+    page.close()
+
+
+def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, sessions):
     viewer = ReplayViewer(sessions, port=0)
     try:
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
         images = []
         page.on("websocket", lambda socket: socket.on(
             "framereceived", lambda payload: images.append(len(payload)) if len(payload) > 5_000 else None))
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.locator("canvas").first.wait_for()
-        wait_for(lambda: (page.wait_for_timeout(100), images)[1], what="the first frames")
+        wait_for(lambda: (page.wait_for_timeout(100), len(images) >= 2)[1], what="the first frames")
         page.wait_for_timeout(1500)  # textures decoded and drawn
         shot = screenshot(page)
         canvas = page.locator("canvas").first.bounding_box()
+        assert canvas["width"] < 1100  # beside the docked panel
         left = shot[:, int(canvas["x"]): int(canvas["x"] + canvas["width"] / 2)]
         right = shot[:, int(canvas["x"] + canvas["width"] / 2): int(canvas["x"] + canvas["width"])]
         for half in (left, right):  # one session's blue cloth on each side
-            assert cloth_fraction(half) > 0.01
+            assert cloth_fraction(half) > 0.03
         assert page.get_by_text("step 0 of").count() == 2
+        other = browser.new_page(viewport={"width": 1100, "height": 700})
+        other.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
+        wait_for(lambda: len(viewer.pages) == 2, what="a second page")
         before = len(images)
         slider = page.get_by_role("slider").first
         slider.focus()
         page.keyboard.press("ArrowRight")
-        wait_for(lambda: viewer.current == 1, what="the slider moving to step 1")
+        first_page = min(viewer.pages.values(), key=lambda p: p.client.client_id)
+        wait_for(lambda: first_page.step == 1, what="the first page at step 1")
         wait_for(lambda: (page.wait_for_timeout(100), len(images) > before)[1], what="the step-1 frames")
+        assert max(viewer.pages.values(), key=lambda p: p.client.client_id).step == 0  # per page
         page.wait_for_timeout(1000)
         assert page.get_by_text("step 1 of").count() >= 1
+        assert page.get_by_text("finished at step 1").count() == 0
         assert np.abs(screenshot(page).astype(int) - shot.astype(int)).mean() > 0.5  # the picture changed
+        cursor = first_page.plot.data[-1]
+        assert np.nanargmax(cursor) == 1  # the plot's cursor on the current step
+        other.close()
         page.close()
     finally:
         viewer.stop()
-
-
-def test_the_html_export_opens_without_a_server_and_shows_the_first_frame(browser, sessions, tmp_path):
-    out = export_html(sessions, tmp_path / "replay.html")
-    page = browser.new_page()
-    page.goto(out.as_uri())
-    page.wait_for_function("document.getElementById('frame-0').naturalWidth > 0")
-    assert page.evaluate("document.getElementById('frame-0').naturalWidth") == 720
-    first_src = page.get_attribute("#frame-0", "src")
-    assert first_src.startswith("data:image/jpeg;base64,")
-    assert "step 0 of" in page.inner_text("#caption-0")
-    page.click("#next")
-    assert page.get_attribute("#frame-0", "src") != first_src
-    assert "step 1 of" in page.inner_text("#caption-0")
-    page.close()
