@@ -1,0 +1,185 @@
+"""The console's parts without a browser: status wording, settings validation, the control lock
+and action slot, the worker dropping queued work, the heatmap's fixed scale, the CLI's host and
+port rules."""
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.console.control import ActionSlot, BadMessage, ControlLock
+from app.console.gate import Gate, access_token, is_loopback
+from app.console.settings import TrialSettings
+from app.console.status import StatusFacts, banner, strip
+from app.console.worker import Worker
+from app.engine import EngineBusy
+from perception.errors import ConfigError
+from perception.overlay import HEATMAP_FULL_SCALE, heatmap_image
+from websockets.datastructures import Headers
+from websockets.http11 import Request, Response
+
+
+def facts(**changes):
+    base = dict(viewer=1, controller=1, robot="idle", moving_s=None, busy=None, actor="human", step=3,
+                max_steps=8, relative=0.84, target=0.99, stop_reason=None, estop=False, stage="first",
+                message=None)
+    return StatusFacts(**{**base, **changes})
+
+
+def test_the_strip_says_step_of_budget_rc_to_target_and_moving_time():
+    text = strip(facts(moving_s=1.44))
+    assert "Step 3 of 8" in text and "rC 0.840 → target 0.990" in text and "moving 1.4 s" in text
+    assert "Click the operation point" in strip(facts())
+
+
+def test_the_stop_reason_is_one_short_line():
+    text = strip(facts(stop_reason="mword could not act: the push would leave the workspace at (0.71, 0.12) "
+                                   "by 0.030 m, the limit is 0.68 m along x"))
+    stopped = [line for line in text.split("\n") if "Stopped" in line]
+    assert len(stopped) == 1 and len(stopped[0]) < 60
+
+
+def test_the_banner_says_who_has_control_and_the_estop_comes_first():
+    assert "You have control" in banner(facts())
+    assert "Observing — client 1 has control" in banner(facts(viewer=2))
+    assert "nobody has control" in banner(facts(controller=None))
+    assert "E-STOP ENGAGED" in banner(facts(estop=True, viewer=2))
+
+
+@pytest.mark.parametrize("name, value", [("seed", -1), ("seed", 1.5), ("stretch_px", float("nan")),
+                                          ("stretch_px", 1e6), ("max_steps", True), ("task", 5),
+                                          ("task", "medium"), ("actor", "robot"), ("target_rc", "0.9")])
+def test_settings_refuse_bad_values_and_keep_the_old_one(name, value):
+    settings = TrialSettings("human", "easy", 1, 90.0, 8, 0.99)
+    before = settings.values()
+    with pytest.raises(BadMessage, match=name):
+        settings.set(name, value, ("human", "mword"))
+    assert settings.values() == before
+
+
+def test_losing_control_runs_the_stop_hooks_once_and_only_for_the_holder():
+    lock, calls = ControlLock(), []
+    lock.on_stop.append(calls.append)
+    lock.take(3)
+    with pytest.raises(Exception, match="client 3 has control"):
+        lock.take(4)
+    lock.lose(4, "not the holder")
+    assert calls == [] and lock.holds(3)
+    lock.lose(3, "disconnected")
+    assert lock.holder is None and len(calls) == 1 and "disconnected" in calls[0]
+
+
+def test_the_action_slot_is_claimed_once():
+    slot = ActionSlot()
+    slot.claim("pushing")
+    with pytest.raises(EngineBusy, match="pushing"):
+        slot.claim("pushing")
+    slot.release()
+    slot.claim("again")
+
+
+def test_the_worker_refuses_a_second_action_and_drop_cancels_the_queued_one():
+    started, release = threading.Event(), threading.Event()
+    worker = Worker(lambda *args: None, lambda: None)
+    try:
+        worker.submit("first", lambda: (started.set(), release.wait(5)), None)
+        started.wait(5)
+        with pytest.raises(EngineBusy):
+            worker.submit("second", lambda: None, None)
+        assert not worker.drop()  # a running action is not dropped (the e-stop stops the robot)
+        release.set()
+        deadline = time.monotonic() + 5
+        while worker.slot.busy and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not worker.slot.busy
+    finally:
+        worker.shutdown()
+
+
+class FakeResult:
+    def __init__(self, magnitude):
+        self.magnitude = np.asarray(magnitude, float)
+        self.image_size = (40, 40)
+
+
+def test_the_heatmap_scale_is_fixed_so_a_flat_cloth_looks_flat():
+    flat = heatmap_image(FakeResult(np.full((4, 4), 0.06)))[1]
+    assert flat.max() == 0.0  # no tint at all, although 0.06 is this frame's peak
+    wrinkled = heatmap_image(FakeResult(np.full((4, 4), HEATMAP_FULL_SCALE / 2)))[1]
+    strong = heatmap_image(FakeResult(np.full((4, 4), HEATMAP_FULL_SCALE * 3)))[1]
+    assert 0 < wrinkled.max() < strong.max()
+
+
+def request(path="/", **headers):
+    return Request(path, Headers({"Host": "127.0.0.1:8080", **headers}))
+
+
+def test_the_gate_checks_origin_host_and_token():
+    gate = Gate(8080, None, loopback=True)
+    assert isinstance(gate.check(request(Upgrade="websocket", Origin="http://evil.example")), Response)
+    assert not isinstance(gate.check(request(Upgrade="websocket", Origin="http://127.0.0.1:8080")), Response)
+    assert isinstance(gate.check(Request("/", Headers({"Host": "rebound.example:8080"}))), Response)
+    remote = Gate(8080, "tok", loopback=False)
+    assert isinstance(remote.check(request("/")), Response)
+    assert remote.check(request("/tok/?x=1")).path == "/?x=1"
+
+
+def test_a_remote_host_needs_the_flag_and_gets_a_token():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and not is_loopback("0.0.0.0")
+    with pytest.raises(ConfigError, match="anyone on that network"):
+        access_token("0.0.0.0", allow_remote=False)
+    assert len(access_token("0.0.0.0", allow_remote=True)) >= 16
+
+
+def test_serve_refuses_a_remote_host_without_the_flag(capsys):
+    assert main(["serve", "--host", "0.0.0.0"]) == 2
+    assert "--allow-remote" in capsys.readouterr().err
+
+
+def test_serve_refuses_a_busy_port_naming_it(capsys):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["serve", "--port", str(port)]) == 2
+    assert f"port {port} on 127.0.0.1 is in use" in capsys.readouterr().err
+
+
+def non_loopback_address() -> str | None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.1", 9))  # no packet is sent; this picks the outgoing interface
+        except OSError:
+            return None
+        address = probe.getsockname()[0]
+    return None if address.startswith("127.") else address
+
+
+def test_serve_binds_loopback_by_default(tmp_path):
+    """The real command: reachable on 127.0.0.1, not on the machine's other address."""
+    import os
+    import subprocess
+    import sys
+
+    other = non_loopback_address()
+    if other is None:
+        pytest.skip("this machine has no non-loopback IPv4 address to try")
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--sessions",
+                               str(tmp_path)], stderr=subprocess.PIPE, text=True, env={**os.environ})
+    try:
+        for line in server.stderr:
+            if "Ctrl-C" in line:
+                break
+        assert f"http://127.0.0.1:{port}/" in line
+        socket.create_connection(("127.0.0.1", port), timeout=5).close()
+        with pytest.raises(OSError):
+            socket.create_connection((other, port), timeout=5).close()
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
