@@ -1,5 +1,7 @@
 """Console speed in real headless Chromium: frames per second delivered to one and to three
-browsers at 720², and click-to-callback latency (page click → server callback entry).
+browsers at 720², click-to-callback latency (page click → server callback entry), and the
+feedback around a push: Execute clicked → "moving" on screen, push recorded → the status strip
+showing the new step (medians).
 
 Frames are counted in each browser as the image messages its websocket receives. Two sources:
 - "recorded 30 fps camera": 60 frames of the simulated cloth being pushed, played back at 30 fps
@@ -9,7 +11,7 @@ Frames are counted in each browser as the image messages its websocket receives.
   scene would measure the absence of change, not the stream).
 Targets (issue "console"): ≥ 20 fps to one browser (the camera gives 30), click < 150 ms median.
 
-    python bench/console.py [--seconds 6] [--clicks 20]
+    python bench/console.py [--seconds 6] [--clicks 20] [--pushes 5]
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ IMAGE_MESSAGE_BYTES = 5_000  # a 720² JPEG is 20–60 kB; GUI and state message
 def open_pages(browser, console: Console, count: int):
     pages, counters = [], []
     for _ in range(count):
-        before = set(console.server.get_clients())
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        before = set(console.pages.pages)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
         counter = {"frames": 0}
 
         def on_socket(socket, counter=counter):
@@ -55,9 +57,9 @@ def open_pages(browser, console: Console, count: int):
 
         page.on("websocket", on_socket)
         page.goto(f"http://127.0.0.1:{console.server.get_port()}")
-        new = wait_for(lambda: sorted(set(console.server.get_clients()) - before), what="client")
+        new = wait_for(lambda: sorted(set(console.pages.pages) - before), what="client")
         page.locator("canvas").first.wait_for()
-        pages.append((page, console.server.get_clients()[new[0]]))
+        pages.append((page, console.pages.pages[new[0]].client))
         counters.append(counter)
     return pages, counters
 
@@ -103,13 +105,44 @@ def record_frames(folder: Path, count: int) -> None:
     backend.close()
 
 
-def measure(backend: Backend, sessions: Path, seconds: float, clicks: int, moving_world: bool):
+def until_visible(page, text: str, timeout: float = 30.0) -> float:
+    """perf_counter when `text` is first visible on the page (polled every few ms)."""
+    deadline = time.perf_counter() + timeout
+    locator = page.get_by_text(text).first
+    while time.perf_counter() < deadline:
+        if locator.is_visible():
+            return time.perf_counter()
+        page.wait_for_timeout(5)
+    raise AssertionError(f"{text!r} never appeared")
+
+
+def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], list[float]]:
+    """Execute → "moving" on screen; the step recorded (engine) → "Step k of" on screen."""
+    to_moving, to_status = [], []
+    engine = console.engine
+    for _ in range(pushes):
+        wait_for(lambda: not console.worker.slot.busy and console.state.proposal is not None, timeout=60,
+                 what="a proposal")
+        if engine.trial.stop_reason:
+            break
+        steps = engine.trial.steps
+        clicked = time.perf_counter()
+        page.get_by_role("button", name="Execute").click()
+        to_moving.append(until_visible(page, "moving ") - clicked)
+        recorded = wait_for(lambda: time.perf_counter() if engine.trial.steps > steps else None, timeout=60,
+                            what="the step recorded")
+        to_status.append(until_visible(page, f"Step {steps + 1} of") - recorded)
+    return to_moving, to_status
+
+
+def measure(backend: Backend, sessions: Path, seconds: float, clicks: int, moving_world: bool, pushes: int = 0):
     engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
                          TrialConfig(stop=StopRule(max_steps=10_000)), sessions, backend.tasks)
     if backend.tasks is None:
         engine.capture_reference()  # a recorded camera: its first frame stands in for the flat cloth
     engine.start_trial("human", "easy" if backend.tasks else None, 0 if backend.tasks else None)
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="human")
+    feedback: tuple[list[float], list[float]] = ([], [])
     moving = threading.Event()
     moving.set()
     pusher = threading.Thread(target=keep_pushing, args=(backend, moving), daemon=True)
@@ -129,30 +162,36 @@ def measure(backend: Backend, sessions: Path, seconds: float, clicks: int, movin
                 pusher.join()
             page, client = pages[0]
             page.get_by_role("button", name="Take control").click()
-            wait_for(lambda: console.state.controller == client.client_id, what="control")
+            wait_for(lambda: console.control.holds(client.client_id), what="control")
             point = engine.last.result.operation_point
-            x, y = pixel_to_page(page, client, point, console.width, console.height, console.render_w, console.render_h)
+            x, y = pixel_to_page(page, client, point, console.layout)
             for _ in range(clicks):
                 with console.lock:
-                    console.state.clicks.clear()
+                    console.state.clear_clicks()
                 seen = len(console.click_log)
                 clicked = time.perf_counter()
                 page.mouse.click(x, y)
                 wait_for(lambda: len(console.click_log) > seen, what="click callback")
                 latencies.append(console.click_log[-1][0] - clicked)
                 page.wait_for_timeout(120)
+            if pushes:
+                console.state.settings.actor = "mword"
+                console.state.settings.max_steps = pushes + 1
+                page.get_by_role("button", name="Start trial (reset / crumple)").click()
+                feedback = measure_pushes(console, page, pushes)
             browser.close()
     finally:
         console.stop()
         engine.close()
         backend.close()
-    return one[0], three, latencies
+    return one[0], three, latencies, feedback
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=6.0)
     parser.add_argument("--clicks", type=int, default=20)
+    parser.add_argument("--pushes", type=int, default=5, help="Execute feedback samples on the live sim")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as temporary:
@@ -164,12 +203,17 @@ def main() -> None:
         rows.append(("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False)))
         live = sim_backend()
         live.camera = LiveCamera(live.camera)
-        rows.append(("live sim (physics + render)", *measure(live, Path(temporary), args.seconds, args.clicks, True)))
-    print("720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), 2 cores")
-    for name, one, three, latencies in rows:
+        rows.append(("live sim (physics + render)", *measure(live, Path(temporary), args.seconds, args.clicks, True,
+                                                             args.pushes)))
+    print("720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), 2 cores, 1400x900")
+    for name, one, three, latencies, (to_moving, to_status) in rows:
         print(f"{name:28s} fps to one browser {one:5.1f} (target >= 20) | to three: "
               f"{', '.join(f'{f:4.1f}' for f in three)} | click -> callback median "
               f"{statistics.median(latencies) * 1e3:5.1f} ms, max {max(latencies) * 1e3:5.1f} ms (target < 150)")
+        if to_moving:
+            print(f"{'':28s} Execute -> 'moving' on screen median {statistics.median(to_moving) * 1e3:5.0f} ms, "
+                  f"push recorded -> status shows the step median {statistics.median(to_status) * 1e3:5.0f} ms "
+                  f"({len(to_moving)} pushes)")
 
 
 if __name__ == "__main__":

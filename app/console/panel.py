@@ -77,7 +77,7 @@ class ClientPanel:
                 "seed": gui.add_number("Seed", settings.seed, min=0, step=1, visible=sim),
                 "stretch_px": gui.add_number("Stretch (px)", settings.stretch_px, min=10.0, max=400.0, step=5.0,
                                              hint="Fixed push distance shared by the human and mWORD"),
-                "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=200, step=1),
+                "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
                 "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
             }
             self.capture = gui.add_button("Capture flat reference", visible=not sim)
