@@ -53,7 +53,7 @@ class ClientPanel:
         self._sent: dict[tuple[int, str], Any] = {}
         self.banner = gui.add_html("")
         self.estop = gui.add_button("E-STOP", color="red", hint="Stop robot motion now (anyone may press it)")
-        self.release_estop = gui.add_button("Release e-stop / recover", color="orange")
+        self.release_estop = gui.add_button("Release e-stop / recover", color="orange", visible=False)
         self.take = gui.add_button("Take control", color="violet")
         self.release = gui.add_button("Release control", color="gray")
         self.status = gui.add_markdown("")
@@ -65,7 +65,8 @@ class ClientPanel:
              viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
              viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
              viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0))),
-            title="Relative coverage (rC) per step", aspect=2.0,
+            title="rC per step — solid: this trial · dashed: pair arms · grey: target", aspect=2.0,
+            legend=viser.uplot.Legend(show=False),
             scales={"x": viser.uplot.Scale(time=False, auto=True),
                     "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05))},
             axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)),
@@ -136,7 +137,8 @@ class ClientPanel:
         self.update(self.cancel, "disabled", observer)
         self.update(self.take, "disabled", view.someone_controls)
         self.update(self.release, "disabled", observer)
-        self.update(self.release_estop, "disabled", observer or not view.estop)
+        self.update(self.release_estop, "visible", view.estop)
+        self.update(self.release_estop, "disabled", observer)
         self.update(self.estop, "label", "E-STOP (engaged)" if view.estop else "E-STOP")
 
     def revert(self, name: str, value: Any) -> None:

@@ -17,6 +17,7 @@ HINTS = {
     "busy": "Wait: {busy}.",
     "stopped": "The trial has stopped. **Start trial** begins a new one.",
     "estop": "E-STOP engaged. **Release e-stop** when it is safe.",
+    "observing": "Observing: the page with control acts; you see its clicks and the robot live.",
 }
 
 
@@ -82,5 +83,6 @@ def strip(facts: StatusFacts) -> str:
 
 
 def hint(facts: StatusFacts) -> str:
-    stage = "estop" if facts.estop else ("busy" if facts.busy else facts.stage)
+    stage = ("estop" if facts.estop else "busy" if facts.busy else
+             "observing" if facts.controller != facts.viewer else facts.stage)
     return "_" + HINTS[stage].format(actor=facts.actor, busy=facts.busy or "") + "_"

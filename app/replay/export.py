@@ -96,7 +96,7 @@ columns.forEach((column, k) => {
   container.appendChild(div);
 });
 const NS = "http://www.w3.org/2000/svg", svg = document.getElementById("plot");
-const W = 900, H = 300, L = 50, R = 20, T = 20, B = 40, last = Math.max(1, longest - 1);
+const W = 900, H = 300, L = 50, R = 20, T = 12 + 16 * columns.length, B = 40, last = Math.max(1, longest - 1);
 const px = i => L + i / last * (W - L - R), py = r => H - B - Math.min(r, 1.05) / 1.05 * (H - T - B);
 function add(tag, attrs, text) {
   const e = document.createElementNS(NS, tag);
@@ -119,7 +119,8 @@ add("text", {x: W - R, y: py(target) - 4, "font-size": 10, "text-anchor": "end"}
 columns.forEach((column, k) => {
   add("polyline", {fill: "none", stroke: column.colour, "stroke-width": 2, "stroke-dasharray": k ? "6 4" : "",
     points: column.relatives.map((r, i) => `${px(i)},${py(r)}`).join(" ")});
-  add("text", {x: L + 8, y: T + 14 * (k + 1), "font-size": 11, fill: column.colour}, column.title);
+  add("text", {x: L + 8, y: 14 + 16 * k, "font-size": 12, fill: column.colour},
+      (k ? "- - " : "— ") + column.title);
 });
 const cursor = add("line", {x1: L, x2: L, y1: T, y2: H - B, stroke: "#000", "stroke-width": 1.5, id: "cursor"});
 function show(step) {

@@ -71,7 +71,8 @@ def load_frame(session: Session, step: dict[str, Any]) -> tuple[np.ndarray | Non
 
 def label(image: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
     """The actor's name on the image, in its colour, on a dark band."""
-    cv2.rectangle(image, (0, 0), (min(image.shape[1], 14 + 15 * len(text)), 38), BLACK, -1)
+    (width, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.85, 2)
+    cv2.rectangle(image, (0, 0), (min(image.shape[1], width + 16), 38), BLACK, -1)
     cv2.putText(image, text, (8, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.85, colour, 2, cv2.LINE_AA)
 
 
@@ -107,10 +108,12 @@ def step_facts(session: Session, index: int) -> str:
 
 
 def actor_of(session: Session, index: int) -> str:
-    """Who acts from this frame: the next step's actor, else the session's."""
+    """Who acts from this frame (the next step's actor); on the last frame, who made it; the
+    session's first actor only when no step says (a trial may switch actor mid-way)."""
     steps = session.steps
-    if index + 1 < len(steps) and steps[index + 1].get("policy"):
-        return str(steps[index + 1]["policy"])
+    for step in (steps[index + 1] if index + 1 < len(steps) else None, steps[index]):
+        if step and step.get("policy") not in (None, "observation"):
+            return str(step["policy"])
     return str(session.header.get("policy", "?"))
 
 
