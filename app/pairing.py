@@ -1,5 +1,5 @@
 """Side-by-side trials: two arms (say human, then mWORD) on one task and seed, each starting from
-the identical initial state, then compared.
+the identical initial state, then compared. Both sessions carry the pair's id and their arm number.
 
 In sim the identical state is the cached task state restored for each arm; on hardware the
 operator re-creates the cloth between arms, and the flat reference captured once serves both.
@@ -7,6 +7,7 @@ operator re-creates the cloth between arms, and the flat reference captured once
 
 from __future__ import annotations
 
+import secrets
 from dataclasses import dataclass, field
 
 from .actions import ActionError
@@ -34,6 +35,7 @@ class TrialPair:
     actors: tuple[str, str]
     arms: list[ArmResult] = field(default_factory=list)
     running: int | None = None
+    pair_id: str = field(default_factory=lambda: secrets.token_hex(4))  # in both sessions' headers
 
     def _collect(self) -> None:
         trial = self.engine.trial
@@ -50,7 +52,7 @@ class TrialPair:
         index = len(self.arms)
         if index >= len(self.actors):
             return None
-        self.engine.start_trial(self.actors[index], self.task, self.seed)
+        self.engine.start_trial(self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1)
         self.running = index
         return self.actors[index]
 

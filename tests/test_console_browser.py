@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from app.backends import sim_backend
 from app.console import Console
 from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.live import LiveCamera
+from robot.sim.rig import open_sim_rig
 
 from .browser import pixel_to_page, wait_for
 
@@ -22,11 +22,10 @@ START = "Start trial (reset / crumple)"
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    backend = sim_backend()
+    backend = open_sim_rig()
     backend.camera = LiveCamera(backend.camera)
     sessions = tmp_path_factory.mktemp("sessions")
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                         TrialConfig(stop=StopRule(max_steps=2)), sessions, backend.tasks)
+    engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=2)), sessions)
     backend.tasks.load("easy", 1)
     engine.observe()
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 1, actor="human")
@@ -41,9 +40,8 @@ def released(console):
     """Every test starts with nobody in control, the e-stop released and the actor human."""
     yield
     console.control.lose(None, "test over")
-    if console.state.estop:
-        console.backend.robot.reset_stop()
-        console.state.estop = False
+    if console.rig.robot.estopped():
+        console.rig.robot.reset_stop()
     wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the console idle")
     console.state.settings.actor = "human"
     console.state.settings.max_steps = 2
@@ -102,7 +100,7 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     assert np.allclose(pending, first, atol=2.0)
     page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
     click_pixel(page, console, client, tuple(np.add(first, direction * 60)))
-    planned = wait_for(lambda: console.state.planned, what="the planned action").action
+    planned = wait_for(lambda: console.state.planned, what="the planned action")
     assert np.allclose(planned.start, first, atol=2.0)
     assert np.allclose(np.subtract(planned.end, planned.start), direction * console.engine.config.stretch_px,
                        atol=4.0)
@@ -114,7 +112,8 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     assert np.allclose(step["action"]["pixels"]["start"], first, atol=2.0)
     assert (console.engine.trial.folder / step["frame"]).is_file()
     assert step["coverage"] != steps_of(console)[0]["coverage"]
-    assert console.state.pending is None and console.state.planned is None
+    wait_for(lambda: console.state.pending is None and console.state.planned is None and not console.worker.slot.busy,
+             what="the clicks cleared after the step")
     page.close()
 
 
@@ -183,23 +182,20 @@ def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(brow
     wait_for(lambda: console.state.planned, what="the plan")
     controller.get_by_role("button", name="Execute").click()
     wait_for(lambda: console.state.moving_since is not None, what="the push under way")
-    controller.wait_for_timeout(300)
-    assert controller.get_by_text("moving").first.is_visible()
-    assert controller.get_by_role("button", name="Execute").is_disabled()
     observer.get_by_role("button", name="E-STOP", exact=True).click()  # anyone may
     wait_for(lambda: len(steps_of(console)) == 2, timeout=30, what="the interrupted step")
     step = steps_of(console)[1]
-    assert "e-stop" in step["robot"]["message"]
+    assert step["estopped"] is True and "e-stop" in step["robot"]["message"]
     for page in (controller, observer):
         page.get_by_text("E-STOP ENGAGED").first.wait_for(timeout=5000)
         assert page.get_by_text("pressed the e-stop").first.is_visible()  # the toast on every page
-    assert "e-stop" in console.state.rows[-1] or "⛔" in console.state.rows[-1]
+    assert "E-STOPPED" in console.state.rows[-1]
     controller.wait_for_timeout(300)
     assert controller.get_by_role("button", name=START).is_disabled()
     with pytest.raises(Exception, match="e-stop is engaged"):
         console.start_trial(type("Event", (), {"client": None, "client_id": client.client_id})())
     controller.get_by_role("button", name="Release e-stop / recover").click()
-    wait_for(lambda: not console.state.estop, what="the e-stop released")
+    wait_for(lambda: not console.rig.robot.estopped(), what="the e-stop released")
     observer.close()
     controller.close()
 
@@ -216,6 +212,8 @@ def test_mword_auto_run_runs_to_the_stop_rule_and_the_plot_counts_steps(browser,
     wait_for(lambda: console.state.settings.actor == "mword", what="the actor set")
     start_trial(page, console)
     page.get_by_label("Auto-run policy").check()
+    expect(page.get_by_text("moving ").first).to_be_visible(timeout=10_000)  # the robot state, live
+    assert page.get_by_role("button", name="Execute").is_disabled() and page.get_by_role("button", name=START).is_disabled()
     wait_for(lambda: console.engine.trial.stop_reason is not None and not console.worker.slot.busy, timeout=60,
              what="the stop rule")
     steps = steps_of(console)

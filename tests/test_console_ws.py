@@ -9,22 +9,21 @@ import time
 import pytest
 import websockets
 
-from app.backends import sim_backend
 from app.console import Console
 from app.console.gate import HEARTBEAT_S, start_server
 from app.engine import StopRule, TrialConfig, TrialEngine
 from perception.errors import ConfigError
 from robot.live import LiveCamera
+from robot.sim.rig import open_sim_rig
 
 from .browser import CAMERA_MESSAGE, RawClient, wait_for
 
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    backend = sim_backend()
+    backend = open_sim_rig()
     backend.camera = LiveCamera(backend.camera)
-    engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                         TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions"), backend.tasks)
+    engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions"))
     backend.tasks.load("easy", 2)
     engine.observe()
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 2, actor="mword")

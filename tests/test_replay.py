@@ -8,13 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from app.backends import sim_backend
 from app.engine import StopRule, TrialConfig, TrialEngine
-from app.policies import make_policy
+from app.policies import PolicyContext, make_policy
 from app.replay import ReplayViewer, export_html, render_step
 from app.replay.export import script_json
 from app.replay.steps import session_config
 from app.session import load_session
+from robot.sim.rig import open_sim_rig
 
 from .browser import wait_for
 
@@ -24,18 +24,14 @@ HOSTILE = "</script><script>alert(1)</script>"
 @pytest.fixture(scope="module")
 def sessions(tmp_path_factory):
     root = tmp_path_factory.mktemp("replay-sessions")
-    backend = sim_backend()
     folders = []
-    try:
+    with open_sim_rig() as rig:
         for policy, steps in (("mword", 2), ("random", 1)):
-            engine = TrialEngine(backend.camera, backend.robot, backend.table, backend.name,
-                                 TrialConfig(stop=StopRule(max_steps=steps)), root, backend.tasks)
+            engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=steps)), root)
             engine.start_trial(policy, "easy", 0, root / policy)
-            engine.run_policy(make_policy(policy, engine.config.mword, 0))
+            engine.run_policy(make_policy(policy, PolicyContext(engine.config.mword, 0, rig)))
             engine.close()
             folders.append(root / policy)
-    finally:
-        backend.close()
     return folders
 
 
@@ -66,7 +62,7 @@ def test_each_step_shows_its_frame_the_action_taken_and_the_actor(sessions):
     first = render_step(session, 0, session_config(session))
     assert "step 0 of 2" in first.text and "next: mword push" in first.text
     last = render_step(session, 2, session_config(session))
-    assert "end:" in last.text  # the stop reason (or that none was recorded) on the last step
+    assert "end: step limit" in last.text  # the stop reason from the session's outcome
     red = (first.image[..., 2] > 200) & (first.image[..., 1] < 60) & (first.image[..., 0] < 60)
     assert red.sum() > 200  # mWORD's push drawn in red (and its name)
 
@@ -87,7 +83,7 @@ def test_a_frame_path_outside_the_session_is_not_opened(sessions, tmp_path):
     shutil.copy(folder / "frames" / "0000.jpg", outside)
     rewrite_steps(folder, lambda steps: steps[0].update(frame="../secret.jpg"))
     step = render_step(load_session(folder), 0, session_config(load_session(folder)))
-    assert "outside the session" in step.text and cloth_fraction(step.image) == 0.0
+    assert "outside the session folder" in step.text and cloth_fraction(step.image) == 0.0
 
 
 def test_script_json_cannot_close_the_script_element():

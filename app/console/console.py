@@ -19,9 +19,9 @@ import viser
 
 from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable
+from robot.rig import Rig
 
 from ..actions import ActionError, PixelAction
-from ..backends import Backend
 from ..engine import EngineBusy, TrialEngine
 from ..policies import HUMAN, available_policies
 from . import status
@@ -29,7 +29,7 @@ from .control import BadMessage, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
 from .settings import TrialSettings
-from .trial_ops import ConsoleState, Plan, TrialOps
+from .trial_ops import ConsoleState, TrialOps
 from .view import ImageLayout
 from .worker import Worker
 
@@ -37,9 +37,9 @@ log = logging.getLogger("mword.console")
 
 
 class Console:
-    def __init__(self, backend: Backend, engine: TrialEngine, host: str, port: int, task: str, seed: int,
+    def __init__(self, rig: Rig, engine: TrialEngine, host: str, port: int, task: str, seed: int,
                  fps: float = 30.0, actor: str = "mword", token: str | None = None) -> None:
-        self.backend, self.engine = backend, engine
+        self.rig, self.engine = rig, engine
         self.live: LiveCamera = engine.camera  # type: ignore[assignment]
         self.lock = threading.RLock()
         config = engine.config
@@ -53,6 +53,7 @@ class Console:
         intrinsics = self.live.intrinsics
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
+        self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False,
                                         show_share_button=False)
@@ -102,6 +103,21 @@ class Console:
             log.info("auto-run ended / queued action dropped: %s", why)
         self.refresh()
 
+    def watch_robot(self) -> None:
+        """An e-stop or fault that did not come from this console (the robot's own button, a
+        reflex) still ends Auto-run and reaches every page."""
+        state = self.rig.robot.state()
+        seen = (self.ops.estopped, state if state.startswith("fault") else "")
+        if seen == self._robot_seen:
+            return
+        before, self._robot_seen = self._robot_seen, seen
+        if seen[0] and not before[0]:
+            self.control.interrupt("e-stop")
+            self.broadcast("E-STOP", "the robot's e-stop is engaged", "red")
+        if seen[1] and seen[1] != before[1]:
+            self.control.interrupt("robot fault")
+            self.broadcast("Robot fault", seen[1], "red")
+
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.pages.drop(client.client_id)
         self.messages.pop(client.client_id, None)
@@ -111,16 +127,13 @@ class Console:
         self.refresh()
 
     def estop(self, event: Any) -> None:
-        self.backend.robot.stop()
-        with self.lock:
-            self.state.estop = True
+        self.rig.robot.stop()
         self.control.interrupt("e-stop")
+        self._robot_seen = (True, self._robot_seen[1])
         self.broadcast("E-STOP", f"client {event.client_id} pressed the e-stop: the robot is stopped", "red")
 
     def release_estop(self, event: Any) -> None:
-        self.backend.robot.reset_stop()
-        with self.lock:
-            self.state.estop = False
+        self.rig.robot.reset_stop()
         self.broadcast("E-stop released", f"client {event.client_id} released the e-stop", "green")
 
     def take_control(self, event: Any) -> None:
@@ -135,7 +148,7 @@ class Console:
 
     # --- requests that move the robot: claimed here, in the callback ------------------------
     def _not_estopped(self) -> None:
-        if self.state.estop:
+        if self.ops.estopped:
             raise ActionError("the e-stop is engaged: release it first")
 
     def start_trial(self, event: Any) -> None:
@@ -213,8 +226,9 @@ class Console:
                     raise ActionError("the operation point must be on the cloth")
                 state.pending, state.second, state.planned = pixel, None, None
             else:
-                action = PixelAction.from_clicks(state.pending, pixel, self.engine.config.stretch_px)
-                state.planned, state.second, state.pending = Plan(action, observation), pixel, None
+                state.planned = PixelAction.from_clicks(state.pending, pixel, self.engine.config.stretch_px,
+                                                        frame_index=observation.frame.index)
+                state.second, state.pending = pixel, None
 
     def cancel(self, event: Any) -> None:
         with self.lock:

@@ -109,12 +109,12 @@ class Pages:
             stage = ("policy" if state.settings.actor != HUMAN else
                      "ready" if state.planned else "second" if state.pending else "first")
         facts = status.StatusFacts(
-            viewer=page.client.client_id, controller=c.control.holder, robot=c.backend.robot.state(),
+            viewer=page.client.client_id, controller=c.control.holder, robot=c.rig.robot.state(),
             moving_s=None if state.moving_since is None else time.monotonic() - state.moving_since,
             busy=busy, actor=state.settings.actor, step=trial.steps if trial else None,
             max_steps=engine.config.stop.max_steps, relative=engine.relative(trial.coverages[-1])
             if trial and trial.coverages else None, target=engine.config.stop.target_relative_coverage,
-            stop_reason=trial.stop_reason if trial else None, estop=state.estop, stage=stage,
+            stop_reason=trial.stop_reason if trial else None, estop=c.ops.estopped, stage=stage,
             message=c.messages.get(page.client.client_id))
         # viser renders markdown's raw HTML unsanitised: messages (which may quote client input) are escaped
         text = status.strip(facts) + (f"  \n<small>{html.escape(facts.message)}</small>" if facts.message else "")
@@ -124,8 +124,8 @@ class Pages:
             steps_table=STEPS_HEADER + "\n" + "\n".join(state.rows[-10:]) if state.rows else "",
             settings=state.settings.values(), auto_run=state.auto_run,
             controlling=c.control.holds(page.client.client_id), someone_controls=c.control.holder is not None,
-            busy=busy is not None, estop=state.estop,
-            can_execute=busy is None and not state.estop and plan is not None and trial is not None
+            busy=busy is not None, estop=c.ops.estopped,
+            can_execute=busy is None and not c.ops.estopped and plan is not None and trial is not None
             and not trial.stop_reason)
 
     def refresh(self) -> None:
@@ -146,9 +146,8 @@ class Pages:
         c, state = self.console, self.console.state
         with c.lock:
             observation = None if c.worker.slot.busy else c.engine.last
-            proposal = state.proposal.action if state.proposal and state.settings.actor != HUMAN else None
-            return Marks(observation, state.settings.actor, state.pending, state.second,
-                         state.planned.action if state.planned else None, proposal)
+            proposal = state.proposal if state.settings.actor != HUMAN else None
+            return Marks(observation, state.settings.actor, state.pending, state.second, state.planned, proposal)
 
     def send_frame(self, image: np.ndarray) -> int:
         """Compose and send the frame to every page whose picture changed; returns pages sent."""
@@ -169,7 +168,9 @@ class Pages:
             page.last_image, page.last_marks = image, key
             sent += 1
         now = time.monotonic()
-        if self.console.state.moving_since is not None and now - self._ticked > 0.2:
+        period = 0.2 if self.console.state.moving_since is not None else 0.5  # "moving 1.4 s" counts up
+        if now - self._ticked > period:
             self._ticked = now
-            self.refresh()  # "moving 1.4 s" counts up on every page
+            self.console.watch_robot()
+            self.refresh()
         return sent

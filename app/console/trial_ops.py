@@ -1,7 +1,8 @@
 """What the console asks of the engine: start a trial, one push, Auto-run, the next pair arm.
 
-Each runs on the worker behind the action slot. Plans carry the observation they were made
-from; a plan whose picture has since changed is refused, never replayed on a different cloth.
+Each runs on the worker behind the action slot. Every plan (the human's clicks, a policy's
+proposal) carries the camera frame it was planned on; the engine refuses it once the frame has
+changed, so a plan is never replayed on a different cloth.
 """
 
 from __future__ import annotations
@@ -11,21 +12,16 @@ import html
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
+
+from pathlib import Path
 
 from ..actions import ActionError, PixelAction
 from ..engine import StopRule, TrialConfig, TrialEngine
 from ..pairing import TrialPair
-from ..policies import HUMAN, make_policy
+from ..policies import HUMAN, Policy, PolicyContext, make_policy
+from ..session import StepRecord
 from .settings import TrialSettings
-
-
-@dataclass
-class Plan:
-    """An action and the observation it was planned on."""
-
-    action: PixelAction
-    observation: Any
 
 
 @dataclass
@@ -33,10 +29,9 @@ class ConsoleState:
     settings: TrialSettings
     pending: tuple[float, float] | None = None
     second: tuple[float, float] | None = None
-    planned: Plan | None = None
-    proposal: Plan | None = None
+    planned: PixelAction | None = None
+    proposal: PixelAction | None = None
     auto_run: bool = False
-    estop: bool = False
     moving_since: float | None = None
     rows: list[str] = field(default_factory=list)  # the steps table, one markdown row per step
     pair: TrialPair | None = None
@@ -51,10 +46,26 @@ class TrialOps:
                  holds: Callable[[int | None], bool]) -> None:
         self.engine, self.state, self.lock = engine, state, lock
         self.report, self.changed, self.holds = report, changed, holds
+        self._policy: tuple[tuple[str, Path | None], Policy] | None = None
 
     @property
     def sim(self) -> bool:
-        return self.engine.tasks is not None
+        return self.engine.rig.tasks is not None
+
+    @property
+    def estopped(self) -> bool:
+        return self.engine.rig.robot.estopped()
+
+    def policy(self) -> Policy:
+        """The chosen policy for the running trial, built once per trial and actor (a random
+        policy keeps its generator, seeded by the trial's seed)."""
+        trial = self.engine.trial
+        key = (self.state.settings.actor, trial.folder if trial is not None else None)
+        if self._policy is None or self._policy[0] != key:
+            seed = trial.seed if trial is not None and trial.seed is not None else 0
+            context = PolicyContext(self.engine.config.mword, seed, self.engine.rig)
+            self._policy = (key, make_policy(key[0], context))
+        return self._policy[1]
 
     def trial_config(self) -> TrialConfig:
         """The panel's stretch and stop rule, read at trial start so a trial keeps one."""
@@ -77,44 +88,40 @@ class TrialOps:
         self.after_step(None)
         self.report(f"trial started: {s.actor}" + (f", {s.task} seed {s.seed}" if self.sim else ""))
 
-    def plan_for_execute(self) -> Plan:
-        """The action Execute would send, checked against the current picture (caller's thread)."""
+    def plan_for_execute(self) -> PixelAction:
+        """The action Execute would send, taken in the caller's thread when the request arrives."""
         with self.lock:
             plan = self.state.planned if self.state.settings.actor == HUMAN else self.state.proposal
         if plan is None:
             raise ActionError("nothing to execute: click the operation point, then the direction"
                               if self.state.settings.actor == HUMAN else "no proposal yet: start a trial")
-        if plan.observation is not self.engine.last:
-            raise ActionError("the picture changed since this plan was made: plan again")
         return plan
 
-    def push(self, plan: Plan) -> None:
-        if plan.observation is not self.engine.last:
-            raise ActionError("the picture changed since this plan was made: plan again")
+    def push(self, plan: PixelAction) -> None:
         with self.lock:
             self.state.moving_since = time.monotonic()
         self.changed()
         try:
-            record = self.engine.execute(plan.action)
+            record = self.engine.execute(plan)
         finally:
             with self.lock:
                 self.state.moving_since = None
         self.after_step(record)
-        metres = record["action"]["metres"]
+        metres = record.action["metres"] if record.action else None
         shortened = (f" (push shortened to {metres['distance'] * 100:.1f} of "
                      f"{metres['requested_distance'] * 100:.1f} cm to stay in reach)"
-                     if metres["distance"] < metres["requested_distance"] else "")
-        self.report(f"step {record['step']}: rC {record['relative_coverage'] or 0:.3f}{shortened}")
+                     if metres and metres["distance"] < metres["requested_distance"] else "")
+        self.report(f"step {record.step}: rC {record.relative_coverage or 0:.3f}{shortened}")
 
     def auto_run(self, owner: int) -> None:
         """The policy acts until the stop rule, or until Auto-run is off, control changes hands
         or the e-stop is pressed (checked before every push)."""
-        policy = make_policy(self.state.settings.actor, self.engine.config.mword)
+        policy = self.policy()
 
         def keep_going() -> bool:
-            return self.state.auto_run and not self.state.estop and self.holds(owner)
+            return self.state.auto_run and not self.estopped and self.holds(owner)
 
-        def on_step(record: dict[str, Any]) -> None:
+        def on_step(record: StepRecord) -> None:
             self.after_step(record)
             self.changed()
 
@@ -128,7 +135,7 @@ class TrialOps:
         self.update_proposal()
         self.report(f"auto-run ended: {reason}")
 
-    def after_step(self, record: dict[str, Any] | None) -> None:
+    def after_step(self, record: StepRecord | None) -> None:
         if record is not None:
             self.add_row(record)
         else:
@@ -142,17 +149,18 @@ class TrialOps:
                 self.state.moving_since = time.monotonic()
         self.update_proposal()
 
-    def add_row(self, record: dict[str, Any]) -> None:
-        robot = record.get("robot") or {}
+    def add_row(self, record: StepRecord) -> None:
+        robot = record.robot or {}
+        metres = (record.action or {}).get("metres") or {}
         notes = [n for n in (
-            "⛔ e-stopped" if record.get("estopped") else None,
-            f"fault: {record['fault']}" if record.get("fault") else None,
-            "shortened" if record["action"] and record["action"]["metres"]
-            and record["action"]["metres"]["distance"] < record["action"]["metres"]["requested_distance"] else None,
-            robot.get("message") if robot.get("message") not in (None, "pushed") else None) if n]
+            "E-STOPPED" if record.estopped else None,
+            f"fault: {record.fault}" if record.fault else None,
+            "shortened" if metres and metres["distance"] < metres["requested_distance"] else None,
+            robot.get("message") if robot.get("message") not in (None, "pushed") else None,
+            record.frame_error) if n]
         with self.lock:
-            self.state.rows.append(f"| {record['step']} | {record['policy']} | "
-                                   f"{record['relative_coverage'] or 0:.3f} | {html.escape('; '.join(notes))} |")
+            self.state.rows.append(f"| {record.step} | {record.policy} | "
+                                   f"{record.relative_coverage or 0:.3f} | {html.escape('; '.join(notes))} |")
 
     def update_proposal(self) -> None:
         with self.lock:
@@ -161,11 +169,9 @@ class TrialOps:
             if actor == HUMAN or last is None or last.result is None or self.engine.trial is None:
                 return
             try:
-                action = self.engine.propose(make_policy(actor, self.engine.config.mword))
+                self.state.proposal = self.engine.propose(self.policy())
             except ActionError as error:
                 self.report(str(error))
-                return
-            self.state.proposal = Plan(action, last)
 
     def pair_next(self, order: str) -> None:
         s = self.state.settings

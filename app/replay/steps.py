@@ -4,23 +4,23 @@ actor's colour, the actor's name on the image, and the step's facts in one line.
 
 A frame that is missing, unreadable or outside the session folder becomes a placeholder with the
 reason, so one bad file never makes a whole session unviewable. Older sessions (no per-step
-`estopped`, no `outcome` in the header) read the same.
+`estopped`, no `outcome` in the header) read the same: `load_session` fills the defaults.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
-from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 
 from perception import MwordConfig, OverlayLayers, PerceptionError, analyze, draw_overlay
+from perception.errors import USER_ERRORS, ConfigError
 from perception.overlay import BLACK, WHITE, actor_colour, draw_action
+from robot.image_files import read_image
 
-from ..session import Session
+from ..session import Session, StepRecord
 
 LAYERS = OverlayLayers(action=False)
 
@@ -34,7 +34,7 @@ class ReplayStep:
 def session_config(session: Session) -> MwordConfig:
     try:
         return MwordConfig.from_dict(session.header.get("config", {}).get("mword", {}))
-    except (PerceptionError, TypeError, KeyError, ValueError):
+    except ConfigError:
         return MwordConfig()
 
 
@@ -52,21 +52,17 @@ def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
     return image
 
 
-def load_frame(session: Session, step: dict[str, Any]) -> tuple[np.ndarray | None, str]:
-    """The step's frame, read only from inside the session folder; else None and why."""
-    frame = step.get("frame")
-    if not isinstance(frame, str):
-        return None, "no frame recorded"
-    folder = Path(session.folder).resolve()
-    path = (folder / frame).resolve()
-    if not path.is_relative_to(folder):
-        return None, f"frame path {frame!r} is outside the session"
+def load_frame(session: Session, step: StepRecord) -> tuple[np.ndarray | None, str]:
+    """The step's frame (only from inside the session folder), else None and why."""
+    path = session.frame_path(step)
+    if path is None:
+        if not step.frame:
+            return None, step.frame_error or "no frame recorded"
+        return None, f"frame {step.frame!r} is missing or outside the session folder"
     try:
-        data = np.fromfile(path, np.uint8)
-    except OSError as error:
-        return None, f"{frame}: {error.strerror or error}"
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    return (image, "") if image is not None else (None, f"{frame}: not a readable image")
+        return read_image(path, cv2.IMREAD_COLOR), ""
+    except USER_ERRORS as error:
+        return None, str(error)
 
 
 def label(image: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
@@ -79,31 +75,31 @@ def label(image: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
 def step_facts(session: Session, index: int) -> str:
     steps = session.steps
     step = steps[index]
-    parts = [f"step {step['step']} of {len(steps) - 1}", f"coverage {step['coverage']:.4f}"]
-    if step.get("relative_coverage") is not None:
-        parts.append(f"rC {step['relative_coverage']:.3f}")
-    if step.get("ended"):
+    parts = [f"step {step.step} of {len(steps) - 1}", f"coverage {step.coverage:.4f}"]
+    if step.relative_coverage is not None:
+        parts.append(f"rC {step.relative_coverage:.3f}")
+    if step.ended:
         try:
-            parts.append(datetime.fromisoformat(step["ended"]).strftime("%H:%M:%S"))
-        except (TypeError, ValueError):
+            parts.append(datetime.fromisoformat(step.ended).strftime("%H:%M:%S"))
+        except ValueError:
             pass
-    metres = ((step.get("action") or {}).get("metres") or {})
+    metres = (step.action or {}).get("metres") or {}
     if metres.get("requested_distance") and metres.get("distance", 0) < metres["requested_distance"]:
         parts.append(f"push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm")
-    if step.get("estopped"):
-        parts.append("⛔ E-STOPPED")
-    message = (step.get("robot") or {}).get("message")
+    if step.estopped:
+        parts.append("E-STOPPED")
+    message = (step.robot or {}).get("message")
     if message and message != "pushed":
         parts.append(f"robot: {message}")
-    if step.get("fault"):
-        parts.append(f"fault: {step['fault']}")
+    if step.fault:
+        parts.append(f"fault: {step.fault}")
     taken = steps[index + 1] if index + 1 < len(steps) else None
-    if taken and taken.get("action"):
-        start = taken["action"]["pixels"]["start"]
-        parts.append(f"next: {taken.get('policy')} push from ({start[0]:.0f}, {start[1]:.0f})")
+    if taken is not None and taken.pixels:
+        start = taken.pixels[0]
+        parts.append(f"next: {taken.policy} push from ({start[0]:.0f}, {start[1]:.0f})")
     elif taken is None:
-        outcome = session.header.get("outcome") or {}
-        parts.append(f"end: {outcome.get('stop_reason') or 'no stop reason recorded'}")
+        reason = (session.outcome or {}).get("stop_reason")
+        parts.append(f"end: {reason}" if reason else "end: no stop reason recorded (cut off or an older session)")
     return " · ".join(parts)
 
 
@@ -112,8 +108,8 @@ def actor_of(session: Session, index: int) -> str:
     session's first actor only when no step says (a trial may switch actor mid-way)."""
     steps = session.steps
     for step in (steps[index + 1] if index + 1 < len(steps) else None, steps[index]):
-        if step and step.get("policy") not in (None, "observation"):
-            return str(step["policy"])
+        if step is not None and step.policy != "observation":
+            return step.policy
     return str(session.header.get("policy", "?"))
 
 
@@ -126,10 +122,10 @@ def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep
         image = draw_overlay(image, analyze(image, config), LAYERS)
     except PerceptionError:
         pass  # no cloth in view: show the frame as it was
-    taken = session.steps[index + 1].get("action") if index + 1 < len(session.steps) else None
+    taken = session.steps[index + 1].pixels if index + 1 < len(session.steps) else None
     actor = actor_of(session, index)
     if taken:
-        draw_action(image, taken["pixels"]["start"], taken["pixels"]["end"], actor)
+        draw_action(image, taken[0], taken[1], actor)
     label(image, actor, actor_colour(actor))
     return ReplayStep(image, step_facts(session, index))
 
@@ -143,4 +139,4 @@ def session_title(session: Session) -> str:
 
 def relatives(session: Session) -> list[float]:
     """rC per step; a finished arm ends where it ended (no padding)."""
-    return [float(s.get("relative_coverage") or 0.0) for s in session.steps]
+    return [float(s.relative_coverage or 0.0) for s in session.steps]
