@@ -8,10 +8,10 @@ the rig is unavailable (and the console falls back to the simulated world).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 from .calibration import CalibrationError, load_calibration
-from .geometry import TableGeometry
 from .protocols import Camera, DeviceUnavailable
 from .realsense import RealSenseCamera
 from .recorded import recorded_camera
@@ -20,7 +20,7 @@ from .rig import Rig, RigRequest
 DEFAULT_CALIBRATION = Path("static/calibration.json")
 
 
-def open_franka_rig(request: RigRequest) -> Rig:
+def open_franka_rig(request: RigRequest, notice: Callable[[str], None] = print) -> Rig:
     from .franka import FrankaConfig, FrankaRobot
 
     config = FrankaConfig.load(request.robot_config) if request.robot_config else FrankaConfig()
@@ -30,8 +30,8 @@ def open_franka_rig(request: RigRequest) -> Rig:
         _, tool_T_cam = load_calibration(Path(request.calibration) if request.calibration else DEFAULT_CALIBRATION)
     except CalibrationError as error:
         raise DeviceUnavailable(f"no usable hand-eye calibration ({error}); run `mword calibrate` first") from None
-    arm = FrankaRobot(config)
-    table = TableGeometry(config.table_z, config.cloth_thickness, config.finger_radius)
+    arm = FrankaRobot(config, progress=notice)  # "connecting … (waiting up to N s)" before the wait
+    table = config.table
     try:
         eye: Camera
         if request.camera == "realsense":
