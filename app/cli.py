@@ -11,13 +11,11 @@ from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
 from perception.errors import USER_ERRORS
-from robot.image_files import read_image, write_image
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
+from robot.image_files import read_image, write_image
 
 from .actions import ActionError
-
-
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:

@@ -41,9 +41,15 @@ class TrialPair:
         trial = self.engine.trial
         if self.running is None or trial is None:
             return
-        self.arms.append(ArmResult(
-            actor=self.actors[self.running], session=str(trial.folder), coverages=list(trial.coverages),
-            relative=[self.engine.relative(c) or 0.0 for c in trial.coverages], stop_reason=trial.stop_reason))
+        self.arms.append(
+            ArmResult(
+                actor=self.actors[self.running],
+                session=str(trial.folder),
+                coverages=list(trial.coverages),
+                relative=[self.engine.relative(c) or 0.0 for c in trial.coverages],
+                stop_reason=trial.stop_reason,
+            )
+        )
         self.running = None
 
     def next_arm(self) -> str | None:
@@ -52,7 +58,9 @@ class TrialPair:
         index = len(self.arms)
         if index >= len(self.actors):
             return None
-        self.engine.start_trial(self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1)
+        self.engine.start_trial(
+            self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1
+        )
         self.running = index
         return self.actors[index]
 
@@ -65,6 +73,9 @@ class TrialPair:
             raise ActionError("no arm has finished yet")
         rows = ["| arm | actor | steps | initial | final | rC |", "|---|---|---|---|---|---|"]
         for number, arm in enumerate(self.arms, start=1):
-            rows.append(f"| {number} | {arm.actor} | {arm.steps} | {arm.coverages[0]:.4f} | {arm.coverages[-1]:.4f} | "
-                        f"{arm.relative[-1]:.3f} |")
+            rows.append(
+                f"| {number} | {arm.actor} | {arm.steps} | {arm.coverages[0]:.4f} | "
+                f"{arm.coverages[-1]:.4f} | "
+                f"{arm.relative[-1]:.3f} |"
+            )
         return "\n".join(rows)

@@ -37,11 +37,11 @@ from playwright.sync_api import sync_playwright
 
 from app.console import Console
 from app.engine import StopRule, TrialConfig, TrialEngine
+from robot.folder_camera import FolderCamera, FolderCameraConfig
+from robot.live import LiveCamera
 from robot.protocols import Push, TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
-from robot.folder_camera import FolderCamera, FolderCameraConfig
-from robot.live import LiveCamera
 from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
 
 IMAGE_MESSAGE_BYTES = 5_000  # a 720² JPEG is 20–60 kB; GUI and state messages are far smaller
@@ -55,12 +55,16 @@ def open_pages(browser, console: Console, count: int):
         counter = {"frames": 0}
 
         def on_socket(socket, counter=counter):
-            socket.on("framereceived", lambda payload, counter=counter: counter.__setitem__(
-                "frames", counter["frames"] + (len(payload) > IMAGE_MESSAGE_BYTES)))
+            socket.on(
+                "framereceived",
+                lambda payload, counter=counter: counter.__setitem__(
+                    "frames", counter["frames"] + (len(payload) > IMAGE_MESSAGE_BYTES)
+                ),
+            )
 
         page.on("websocket", on_socket)
         page.goto(f"http://127.0.0.1:{console.server.get_port()}")
-        new = wait_for(lambda: sorted(set(console.pages.pages) - before), what="client")
+        new = wait_for(lambda before=before: sorted(set(console.pages.pages) - before), what="client")
         page.locator("canvas").first.wait_for()
         pages.append((page, console.pages.pages[new[0]].client))
         counters.append(counter)
@@ -76,14 +80,14 @@ def measure_fps(pages, counters, seconds: float) -> list[float]:
         for page, _ in pages:
             page.wait_for_timeout(50)  # let Playwright dispatch websocket events
     elapsed = time.monotonic() - began
-    return [(c["frames"] - s) / elapsed for c, s in zip(counters, start)]
+    return [(c["frames"] - s) / elapsed for c, s in zip(counters, start, strict=True)]
 
 
 def keep_pushing(backend, moving: threading.Event) -> None:
     """Random pushes on the cloth, one after another, so every camera frame differs."""
     world, rng = backend.world, np.random.default_rng(0)
     while moving.is_set():
-        point = world.cloth_vertices()[rng.integers(world.config.grid ** 2)].copy()
+        point = world.cloth_vertices()[rng.integers(world.config.grid**2)].copy()
         point[2] = backend.table.finger_center_z
         angle = rng.uniform(0, 2 * np.pi)
         try:
@@ -124,16 +128,22 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
     to_moving, to_status = [], []
     engine = console.engine
     for _ in range(pushes):
-        wait_for(lambda: not console.worker.slot.busy and console.state.proposal is not None, timeout=60,
-                 what="a proposal")
+        wait_for(
+            lambda: not console.worker.slot.busy and console.state.proposal is not None,
+            timeout=60,
+            what="a proposal",
+        )
         if engine.trial.stop_reason:
             break
         steps = engine.trial.steps
         clicked = time.perf_counter()
         page.get_by_role("button", name="Execute").click()
         to_moving.append(until_visible(page, "moving ") - clicked)
-        recorded = wait_for(lambda: time.perf_counter() if engine.trial.steps > steps else None, timeout=60,
-                            what="the step recorded")
+        recorded = wait_for(
+            lambda steps=steps: time.perf_counter() if engine.trial.steps > steps else None,
+            timeout=60,
+            what="the step recorded",
+        )
         to_status.append(until_visible(page, f"Step {steps + 1} of") - recorded)
     return to_moving, to_status
 
@@ -170,11 +180,11 @@ def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_wo
             for _ in range(clicks):
                 with console.lock:
                     console.state.clear_clicks()
-                seen = len(console.click_log)
+                seen = len(console.clicks.log)
                 clicked = time.perf_counter()
                 page.mouse.click(x, y)
-                wait_for(lambda: len(console.click_log) > seen, what="click callback")
-                latencies.append(console.click_log[-1][0] - clicked)
+                wait_for(lambda seen=seen: len(console.clicks.log) > seen, what="click callback")
+                latencies.append(console.clicks.log[-1][0] - clicked)
                 page.wait_for_timeout(120)
             if pushes:
                 console.state.settings.actor = "mword"
@@ -190,7 +200,9 @@ def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_wo
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seconds", type=float, default=6.0)
     parser.add_argument("--clicks", type=int, default=20)
     parser.add_argument("--pushes", type=int, default=5, help="Execute feedback samples on the live sim")
@@ -201,21 +213,37 @@ def main() -> None:
         frames.mkdir()
         record_frames(frames, 60)
         sim = open_sim_rig()
-        recorded = Rig("recorded", LiveCamera(FolderCamera(frames, FolderCameraConfig(fps=30))), sim.robot, sim.table)
-        rows.append(("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False)))
+        recorded = Rig(
+            "recorded", LiveCamera(FolderCamera(frames, FolderCameraConfig(fps=30))), sim.robot, sim.table
+        )
+        rows.append(
+            ("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False))
+        )
         live = open_sim_rig()
         live.camera = LiveCamera(live.camera)
-        rows.append(("live sim (physics + render)", *measure(live, Path(temporary), args.seconds, args.clicks, True,
-                                                             args.pushes)))
-    print("720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), 2 cores, 1400x900")
+        rows.append(
+            (
+                "live sim (physics + render)",
+                *measure(live, Path(temporary), args.seconds, args.clicks, True, args.pushes),
+            )
+        )
+    print(
+        "720x720 frames, console loop at 30 fps, JPEG q80, headless Chromium (software WebGL), "
+        "2 cores, 1400x900 pages"
+    )
     for name, one, three, latencies, (to_moving, to_status) in rows:
-        print(f"{name:28s} fps to one browser {one:5.1f} (target >= 20) | to three: "
-              f"{', '.join(f'{f:4.1f}' for f in three)} | click -> callback median "
-              f"{statistics.median(latencies) * 1e3:5.1f} ms, max {max(latencies) * 1e3:5.1f} ms (target < 150)")
+        print(
+            f"{name:28s} fps to one browser {one:5.1f} (target >= 20) | to three: "
+            f"{', '.join(f'{f:4.1f}' for f in three)} | click -> callback median "
+            f"{statistics.median(latencies) * 1e3:5.1f} ms, max {max(latencies) * 1e3:5.1f} ms (target < 150)"
+        )
         if to_moving:
-            print(f"{'':28s} Execute -> 'moving' on screen median {statistics.median(to_moving) * 1e3:5.0f} ms, "
-                  f"push recorded -> status shows the step median {statistics.median(to_status) * 1e3:5.0f} ms "
-                  f"({len(to_moving)} pushes)")
+            print(
+                f"{'':28s} Execute -> 'moving' on screen median "
+                f"{statistics.median(to_moving) * 1e3:5.0f} ms, "
+                f"push recorded -> status shows the step median {statistics.median(to_status) * 1e3:5.0f} ms "
+                f"({len(to_moving)} pushes)"
+            )
 
 
 if __name__ == "__main__":

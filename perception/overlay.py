@@ -72,14 +72,16 @@ def _point(p: tuple[float, float]) -> tuple[int, int]:
     return int(round(p[0])), int(round(p[1]))
 
 
-def draw_arrow(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], colour: BGR,
-               thickness: int) -> None:
+def draw_arrow(
+    image: np.ndarray, start: tuple[float, float], end: tuple[float, float], colour: BGR, thickness: int
+) -> None:
     cv2.arrowedLine(image, _point(start), _point(end), BLACK, thickness + 2, cv2.LINE_AA, tipLength=0.25)
     cv2.arrowedLine(image, _point(start), _point(end), colour, thickness, cv2.LINE_AA, tipLength=0.25)
 
 
-def draw_action(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], actor: str,
-                scale: int = 1) -> None:
+def draw_action(
+    image: np.ndarray, start: tuple[float, float], end: tuple[float, float], actor: str, scale: int = 1
+) -> None:
     """An action as drawn everywhere: a dot on the operation point and an arrow along the push."""
     colour = actor_colour(actor)
     draw_arrow(image, start, end, colour, 3 * scale)
@@ -87,7 +89,9 @@ def draw_action(image: np.ndarray, start: tuple[float, float], end: tuple[float,
     cv2.circle(image, _point(start), 6 * scale, colour, -1, cv2.LINE_AA)
 
 
-def draw_overlay(image_bgr: np.ndarray, result: MwordResult, layers: OverlayLayers = OverlayLayers()) -> np.ndarray:
+def draw_overlay(
+    image_bgr: np.ndarray, result: MwordResult, layers: OverlayLayers = OverlayLayers()
+) -> np.ndarray:
     out = image_bgr.copy()
     scale = max(1, round(min(result.image_size) / 360))
     if layers.heatmap:

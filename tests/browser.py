@@ -7,8 +7,16 @@ import time
 from collections.abc import Callable
 
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def wait_for(condition: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> object:
@@ -32,12 +40,24 @@ def pixel_to_page(page, client, pixel, layout, k: int = 0):
     half_w = half_h * canvas["width"] / canvas["height"]
     screen_x = (x - camera.position[0]) / half_w
     screen_y = (y - camera.position[1]) / half_h
-    return (canvas["x"] + (screen_x + 1) / 2 * canvas["width"], canvas["y"] + (1 - screen_y) / 2 * canvas["height"])
+    return (
+        canvas["x"] + (screen_x + 1) / 2 * canvas["width"],
+        canvas["y"] + (1 - screen_y) / 2 * canvas["height"],
+    )
 
 
-CAMERA_MESSAGE = {"type": "ViewerCameraMessage", "wxyz": [0.0, 1.0, 0.0, 0.0], "position": [0.0, 0.0, 1.0],
-                  "fov": 1.3, "near": 0.01, "far": 100.0, "image_height": 800, "image_width": 800,
-                  "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 1.0, 0.0]}
+CAMERA_MESSAGE = {
+    "type": "ViewerCameraMessage",
+    "wxyz": [0.0, 1.0, 0.0, 0.0],
+    "position": [0.0, 0.0, 1.0],
+    "fov": 1.3,
+    "near": 0.01,
+    "far": 100.0,
+    "image_height": 800,
+    "image_width": 800,
+    "look_at": [0.0, 0.0, 0.0],
+    "up_direction": [0.0, 1.0, 0.0],
+}
 
 
 class RawClient:
@@ -48,9 +68,13 @@ class RawClient:
         import viser
         from websockets.sync.client import connect
 
-        self.socket = connect(f"ws://127.0.0.1:{port}{path}", origin=origin or f"http://127.0.0.1:{port}",
-                              subprotocols=[f"viser-v{viser.__version__}"], max_queue=None,
-                              open_timeout=10)
+        self.socket = connect(
+            f"ws://127.0.0.1:{port}{path}",
+            origin=origin or f"http://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_queue=None,
+            open_timeout=10,
+        )
         self.send(CAMERA_MESSAGE)  # viser runs its connect callbacks on a client's first camera state
 
     def send(self, message: dict) -> None:

@@ -51,8 +51,13 @@ def open_page(browser, console, width=1280, height=800):
     before = set(console.pages.pages)
     page = browser.new_page(viewport={"width": width, "height": height})
     images = []
-    page.on("websocket", lambda socket: socket.on(
-        "framereceived", lambda payload: images.append(len(payload)) if len(payload) > IMAGE_BYTES else None))
+    page.on(
+        "websocket",
+        lambda socket: socket.on(
+            "framereceived",
+            lambda payload: images.append(len(payload)) if len(payload) > IMAGE_BYTES else None,
+        ),
+    )
     page.goto(f"http://127.0.0.1:{console.server.get_port()}")
     new = wait_for(lambda: sorted(set(console.pages.pages) - before), what="a new page")
     client = console.pages.pages[new[0]].client
@@ -73,8 +78,15 @@ def take_control(page, console, client):
 def start_trial(page, console):
     trial = console.engine.trial
     page.get_by_role("button", name=START).click()
-    wait_for(lambda: console.engine.trial is not trial and console.engine.trial is not None
-             and not console.worker.slot.busy, timeout=60, what="a new trial at step 0")
+    wait_for(
+        lambda: (
+            console.engine.trial is not trial
+            and console.engine.trial is not None
+            and not console.worker.slot.busy
+        ),
+        timeout=60,
+        what="a new trial at step 0",
+    )
     page.wait_for_timeout(500)
 
 
@@ -102,8 +114,9 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     click_pixel(page, console, client, tuple(np.add(first, direction * 60)))
     planned = wait_for(lambda: console.state.planned, what="the planned action")
     assert np.allclose(planned.start, first, atol=2.0)
-    assert np.allclose(np.subtract(planned.end, planned.start), direction * console.engine.config.stretch_px,
-                       atol=4.0)
+    assert np.allclose(
+        np.subtract(planned.end, planned.start), direction * console.engine.config.stretch_px, atol=4.0
+    )
     assert console.state.second is not None  # the second click is marked too
     page.keyboard.press("Enter")  # the documented shortcut for Execute
     wait_for(lambda: len(steps_of(console)) == 2, timeout=30, what="step 1 in the session log")
@@ -112,8 +125,12 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     assert np.allclose(step["action"]["pixels"]["start"], first, atol=2.0)
     assert (console.engine.trial.folder / step["frame"]).is_file()
     assert step["coverage"] != steps_of(console)[0]["coverage"]
-    wait_for(lambda: console.state.pending is None and console.state.planned is None and not console.worker.slot.busy,
-             what="the clicks cleared after the step")
+    wait_for(
+        lambda: (
+            console.state.pending is None and console.state.planned is None and not console.worker.slot.busy
+        ),
+        what="the clicks cleared after the step",
+    )
     page.close()
 
 
@@ -138,7 +155,7 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     canvas = page.locator("canvas").first.bounding_box()
     assert canvas["width"] < size[0] - 300  # the image sits beside the docked panel, not under it
     x0, y0 = int(canvas["x"]), int(canvas["y"])
-    x, y = blue_centroid(shot[y0: y0 + int(canvas["height"]), x0: x0 + int(canvas["width"])])
+    x, y = blue_centroid(shot[y0 : y0 + int(canvas["height"]), x0 : x0 + int(canvas["width"])])
     page.mouse.click(x0 + x, y0 + y)
     pending = wait_for(lambda: console.state.pending, what="the first click")
     centre = blue_centroid(console.engine.last.frame.image)
@@ -178,7 +195,12 @@ def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(brow
     click_pixel(controller, console, client, result.operation_point)
     wait_for(lambda: console.state.pending, what="first click")
     controller.wait_for_timeout(200)
-    click_pixel(controller, console, client, tuple(np.add(result.operation_point, np.array(result.stretch_direction) * 60)))
+    click_pixel(
+        controller,
+        console,
+        client,
+        tuple(np.add(result.operation_point, np.array(result.stretch_direction) * 60)),
+    )
     wait_for(lambda: console.state.planned, what="the plan")
     controller.get_by_role("button", name="Execute").click()
     wait_for(lambda: console.state.moving_since is not None, what="the push under way")
@@ -213,9 +235,15 @@ def test_mword_auto_run_runs_to_the_stop_rule_and_the_plot_counts_steps(browser,
     start_trial(page, console)
     page.get_by_label("Auto-run policy").check()
     expect(page.get_by_text("moving ").first).to_be_visible(timeout=10_000)  # the robot state, live
-    assert page.get_by_role("button", name="Execute").is_disabled() and page.get_by_role("button", name=START).is_disabled()
-    wait_for(lambda: console.engine.trial.stop_reason is not None and not console.worker.slot.busy, timeout=60,
-             what="the stop rule")
+    assert (
+        page.get_by_role("button", name="Execute").is_disabled()
+        and page.get_by_role("button", name=START).is_disabled()
+    )
+    wait_for(
+        lambda: console.engine.trial.stop_reason is not None and not console.worker.slot.busy,
+        timeout=60,
+        what="the stop rule",
+    )
     steps = steps_of(console)
     assert len(steps) - 1 <= 2 and all(s["policy"] == "mword" for s in steps[1:])
     assert not console.state.auto_run
@@ -237,8 +265,11 @@ def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
     page.get_by_label("Auto-run policy").check()
     wait_for(lambda: console.engine.trial.steps >= 1, timeout=30, what="the first auto step")
     page.close()
-    wait_for(lambda: console.control.holder is None and not console.state.auto_run, timeout=10,
-             what="control lost and auto-run off")
+    wait_for(
+        lambda: console.control.holder is None and not console.state.auto_run,
+        timeout=10,
+        what="control lost and auto-run off",
+    )
     at_loss = console.engine.trial.steps
     wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the push in flight to end")
     assert console.engine.trial.steps <= at_loss + 1  # only the push already under way finished

@@ -8,6 +8,8 @@ import time
 
 import numpy as np
 import pytest
+from websockets.datastructures import Headers
+from websockets.http11 import Request, Response
 
 from app.cli import main
 from app.console.control import ActionSlot, BadMessage, ControlLock
@@ -18,14 +20,25 @@ from app.console.worker import Worker
 from app.engine import EngineBusy
 from perception.errors import ConfigError
 from perception.overlay import HEATMAP_FULL_SCALE, heatmap_image
-from websockets.datastructures import Headers
-from websockets.http11 import Request, Response
 
 
 def facts(**changes):
-    base = dict(viewer=1, controller=1, robot="idle", moving_s=None, busy=None, actor="human", step=3,
-                max_steps=8, relative=0.84, target=0.99, stop_reason=None, estop=False, stage="first",
-                message=None)
+    base = dict(
+        viewer=1,
+        controller=1,
+        robot="idle",
+        moving_s=None,
+        busy=None,
+        actor="human",
+        step=3,
+        max_steps=8,
+        relative=0.84,
+        target=0.99,
+        stop_reason=None,
+        estop=False,
+        stage="first",
+        message=None,
+    )
     return StatusFacts(**{**base, **changes})
 
 
@@ -36,8 +49,12 @@ def test_the_strip_says_step_of_budget_rc_to_target_and_moving_time():
 
 
 def test_the_stop_reason_is_one_short_line():
-    text = strip(facts(stop_reason="mword could not act: the push would leave the workspace at (0.71, 0.12) "
-                                   "by 0.030 m, the limit is 0.68 m along x"))
+    text = strip(
+        facts(
+            stop_reason="mword could not act: the push would leave the workspace at (0.71, 0.12) "
+            "by 0.030 m, the limit is 0.68 m along x"
+        )
+    )
     stopped = [line for line in text.split("\n") if "Stopped" in line]
     assert len(stopped) == 1 and len(stopped[0]) < 60
 
@@ -49,9 +66,20 @@ def test_the_banner_says_who_has_control_and_the_estop_comes_first():
     assert "E-STOP ENGAGED" in banner(facts(estop=True, viewer=2))
 
 
-@pytest.mark.parametrize("name, value", [("seed", -1), ("seed", 1.5), ("stretch_px", float("nan")),
-                                          ("stretch_px", 1e6), ("max_steps", True), ("task", 5),
-                                          ("task", "medium"), ("actor", "robot"), ("target_rc", "0.9")])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("seed", -1),
+        ("seed", 1.5),
+        ("stretch_px", float("nan")),
+        ("stretch_px", 1e6),
+        ("max_steps", True),
+        ("task", 5),
+        ("task", "medium"),
+        ("actor", "robot"),
+        ("target_rc", "0.9"),
+    ],
+)
 def test_settings_refuse_bad_values_and_keep_the_old_one(name, value):
     settings = TrialSettings("human", "easy", 1, 90.0, 8, 0.99)
     before = settings.values()
@@ -170,8 +198,12 @@ def test_serve_binds_loopback_by_default(tmp_path):
     with socket.socket() as free:
         free.bind(("127.0.0.1", 0))
         port = free.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--sessions",
-                               str(tmp_path)], stderr=subprocess.PIPE, text=True, env={**os.environ})
+    server = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--sessions", str(tmp_path)],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ},
+    )
     try:
         for line in server.stderr:
             if "Ctrl-C" in line:

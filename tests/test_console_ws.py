@@ -23,7 +23,9 @@ from .browser import CAMERA_MESSAGE, RawClient, wait_for
 def console(tmp_path_factory):
     backend = open_sim_rig()
     backend.camera = LiveCamera(backend.camera)
-    engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions"))
+    engine = TrialEngine(
+        backend, TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions")
+    )
     backend.tasks.load("easy", 2)
     engine.observe()
     console = Console(backend, engine, "127.0.0.1", 0, "easy", 2, actor="mword")
@@ -48,18 +50,34 @@ def take_control(console, client, page):
 def test_two_execute_messages_back_to_back_give_one_push(console, monkeypatch):
     notices = []
     notify = console.notify
-    monkeypatch.setattr(console, "notify", lambda client, title, body, colour="blue": (
-        notices.append(body), notify(client, title, body, colour)))
+    monkeypatch.setattr(
+        console,
+        "notify",
+        lambda client, title, body, colour="blue": (
+            notices.append(body),
+            notify(client, title, body, colour),
+        ),
+    )
     client, page = connect(console)
     take_control(console, client, page)
     client.press(page.panel.start)
-    wait_for(lambda: console.engine.trial is not None and not console.worker.slot.busy
-             and console.state.proposal is not None, timeout=60, what="a trial with a proposal")
+    wait_for(
+        lambda: (
+            console.engine.trial is not None
+            and not console.worker.slot.busy
+            and console.state.proposal is not None
+        ),
+        timeout=60,
+        what="a trial with a proposal",
+    )
     steps = console.engine.trial.steps
     client.press(page.panel.execute)
     client.press(page.panel.execute)
-    wait_for(lambda: console.engine.trial.steps > steps and not console.worker.slot.busy, timeout=30,
-             what="the push")
+    wait_for(
+        lambda: console.engine.trial.steps > steps and not console.worker.slot.busy,
+        timeout=30,
+        what="the push",
+    )
     time.sleep(1.0)  # a second push would have started by now
     assert console.engine.trial.steps == steps + 1
     assert any("busy (pushing)" in notice for notice in notices)
@@ -73,9 +91,18 @@ def test_a_non_finite_click_is_logged_and_the_sender_told(console, caplog):
     client, page = connect(console)
     take_control(console, client, page)
     with caplog.at_level(logging.WARNING, logger="mword.console"):
-        client.send({"type": "SceneNodeClickMessage", "name": "/image_0", "instance_index": None,
-                     "ray_origin": ["nan", "0", "1"], "ray_direction": [0.0, 0.0, -1.0], "screen_pos": [0.5, 0.5],
-                     "modifier": None, "owner": str(page.client.client_id)})
+        client.send(
+            {
+                "type": "SceneNodeClickMessage",
+                "name": "/image_0",
+                "instance_index": None,
+                "ray_origin": ["nan", "0", "1"],
+                "ray_direction": [0.0, 0.0, -1.0],
+                "screen_pos": [0.5, 0.5],
+                "modifier": None,
+                "owner": str(page.client.client_id),
+            }
+        )
         wait_for(lambda: "Bad input" in console.messages.get(page.client.client_id, ""), what="the notice")
     assert any("bad message" in r.getMessage() for r in caplog.records)
     client.set_value(page.panel.inputs["seed"], -5)  # min is not enforced by viser
@@ -98,7 +125,9 @@ def test_an_observers_settings_edit_is_refused_and_reverted(console):
     time.sleep(0.3)
     assert console.state.settings.stretch_px == 90.0 and console.state.settings.task == "easy"
     assert page.panel.inputs["stretch_px"].value == 90.0 and page.panel.inputs["task"].value == "easy"
-    assert "observing" not in console.messages.get(holder_page.client.client_id, "")  # not the holder's message
+    assert "observing" not in console.messages.get(
+        holder_page.client.client_id, ""
+    )  # not the holder's message
     console.control.lose(holder_page.client.client_id, "test over")
     holder.close()
     observer.close()
@@ -161,15 +190,22 @@ def test_a_controller_that_stops_answering_loses_control(console):
     before = set(console.pages.pages)
     raw = socket.create_connection(("127.0.0.1", port))
     key = base64.b64encode(os.urandom(16)).decode()
-    raw.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                 f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: http://127.0.0.1:{port}\r\n"
-                 f"Sec-WebSocket-Protocol: viser-v{viser.__version__}\r\n\r\n").encode())
+    raw.sendall(
+        (
+            f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: http://127.0.0.1:{port}\r\n"
+            f"Sec-WebSocket-Protocol: viser-v{viser.__version__}\r\n\r\n"
+        ).encode()
+    )
     assert b" 101 " in raw.recv(4096).split(b"\r\n", 1)[0]
 
     def send(message):
         payload, mask = msgspec.msgpack.encode(message), os.urandom(4)
-        header = (bytes([0x82, 0x80 | 126]) + len(payload).to_bytes(2, "big") if len(payload) > 125
-                  else bytes([0x82, 0x80 | len(payload)]))
+        header = (
+            bytes([0x82, 0x80 | 126]) + len(payload).to_bytes(2, "big")
+            if len(payload) > 125
+            else bytes([0x82, 0x80 | len(payload)])
+        )
         raw.sendall(header + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
 
     send(CAMERA_MESSAGE)

@@ -123,8 +123,11 @@ def test_the_html_export_steps_plays_and_marks_the_current_step(browser, session
     page.click("#previous")
     page.click("#previous")
     page.click("#play")
-    wait_for(lambda: (page.wait_for_timeout(100), page.input_value("#step") == "2")[1], timeout=5,
-             what="play to reach the last step")
+    wait_for(
+        lambda: (page.wait_for_timeout(100), page.input_value("#step") == "2")[1],
+        timeout=5,
+        what="play to reach the last step",
+    )
     assert page.get_by_text("step", exact=True).count() == 1  # the plot's x-axis title
     page.close()
 
@@ -134,8 +137,12 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
     try:
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         images = []
-        page.on("websocket", lambda socket: socket.on(
-            "framereceived", lambda payload: images.append(len(payload)) if len(payload) > 5_000 else None))
+        page.on(
+            "websocket",
+            lambda socket: socket.on(
+                "framereceived", lambda payload: images.append(len(payload)) if len(payload) > 5_000 else None
+            ),
+        )
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.locator("canvas").first.wait_for()
         wait_for(lambda: (page.wait_for_timeout(100), len(images) >= 2)[1], what="the first frames")
@@ -143,8 +150,8 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         shot = screenshot(page)
         canvas = page.locator("canvas").first.bounding_box()
         assert canvas["width"] < 1100  # beside the docked panel
-        left = shot[:, int(canvas["x"]): int(canvas["x"] + canvas["width"] / 2)]
-        right = shot[:, int(canvas["x"] + canvas["width"] / 2): int(canvas["x"] + canvas["width"])]
+        left = shot[:, int(canvas["x"]) : int(canvas["x"] + canvas["width"] / 2)]
+        right = shot[:, int(canvas["x"] + canvas["width"] / 2) : int(canvas["x"] + canvas["width"])]
         for half in (left, right):  # one session's blue cloth on each side
             assert cloth_fraction(half) > 0.03
         assert page.get_by_text("step 0 of").count() == 2

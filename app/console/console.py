@@ -10,7 +10,6 @@ changing hands) goes to all.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from typing import Any
@@ -21,11 +20,12 @@ from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable
 from robot.rig import Rig
 
-from ..actions import ActionError, PixelAction
+from ..actions import ActionError
 from ..engine import EngineBusy, TrialEngine
 from ..policies import HUMAN, available_policies
 from . import status
-from .control import BadMessage, ControlLock, guarded
+from .clicks import HumanClicks
+from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
 from .settings import TrialSettings
@@ -37,15 +37,33 @@ log = logging.getLogger("mword.console")
 
 
 class Console:
-    def __init__(self, rig: Rig, engine: TrialEngine, host: str, port: int, task: str, seed: int,
-                 fps: float = 30.0, actor: str = "mword", token: str | None = None) -> None:
+    def __init__(
+        self,
+        rig: Rig,
+        engine: TrialEngine,
+        host: str,
+        port: int,
+        task: str,
+        seed: int,
+        fps: float = 30.0,
+        actor: str = "mword",
+        token: str | None = None,
+    ) -> None:
         self.rig, self.engine = rig, engine
         self.live: LiveCamera = engine.camera  # type: ignore[assignment]
         self.lock = threading.RLock()
         config = engine.config
         self.actors = (HUMAN, *available_policies())
-        self.state = ConsoleState(TrialSettings(actor, task, seed, config.stretch_px, config.stop.max_steps,
-                                                config.stop.target_relative_coverage))
+        self.state = ConsoleState(
+            TrialSettings(
+                actor,
+                task,
+                seed,
+                config.stretch_px,
+                config.stop.max_steps,
+                config.stop.target_relative_coverage,
+            )
+        )
         self.control = ControlLock()
         self.worker = Worker(self.notify, self.refresh)
         self.ops = TrialOps(engine, self.state, self.lock, self.report_all, self.refresh, self.control.holds)
@@ -54,9 +72,11 @@ class Console:
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
+        self._stop_told: object = None  # the trial whose stop was last broadcast
         self.server = start_server(host, port, token)
-        self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False,
-                                        show_share_button=False)
+        self.server.gui.configure_theme(
+            control_width="large", dark_mode=False, show_logo=False, show_share_button=False
+        )
         self.server.gui.main_panel.dock_right()
         self.pages = Pages(self)
         self.server.on_client_connect(self.pages.connect)
@@ -64,29 +84,33 @@ class Console:
         self.ops.update_proposal()
         self.fps = fps
         self.frames_sent = 0
-        self.click_log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
+        self.clicks = HumanClicks(self)
         self._running = True
         self._frame_thread = threading.Thread(target=self._frame_loop, name="console-frames", daemon=True)
         self._frame_thread.start()
 
     # --- messages ---------------------------------------------------------------------------
-    def notify(self, client: viser.ClientHandle | None, title: str, body: str, color: str = "blue") -> None:
+    def notify(
+        self, client: viser.ClientHandle | None, title: str, body: str, color: Colour = "blue"
+    ) -> None:
         """To the page that caused it (its status line too)."""
         if client is None:
             return
-        client.add_notification(title, body, auto_close_seconds=6.0, color=color)  # type: ignore[arg-type]
+        client.add_notification(title, body, auto_close_seconds=6.0, color=color)
         self.messages[client.client_id] = f"{title}: {body}"
 
-    def broadcast(self, title: str, body: str, color: str = "blue") -> None:
+    def broadcast(self, title: str, body: str, color: Colour = "blue") -> None:
         """To every page: events every operator must know."""
         for client in self.server.get_clients().values():
             self.notify(client, title, body, color)
 
     def report_all(self, message: str) -> None:
+        """A line on every page's status (what the robot did); a trial's stop is told once, to all."""
         for client_id in list(self.messages) + list(self.server.get_clients()):
             self.messages[client_id] = message
         trial = self.engine.trial
-        if trial is not None and trial.stop_reason and "stopped" not in message:
+        if trial is not None and trial.stop_reason and self._stop_told is not trial:
+            self._stop_told = trial
             self.broadcast("Trial stopped", status.short_reason(trial.stop_reason), "blue")
 
     def guard(self, handler: Any, needs_control: bool = True, revert: Any = None) -> Any:
@@ -153,8 +177,9 @@ class Console:
 
     def start_trial(self, event: Any) -> None:
         self._not_estopped()
-        self.worker.submit("building the task" if self.ops.sim else "starting the trial", self.ops.start,
-                           event.client)
+        self.worker.submit(
+            "building the task" if self.ops.sim else "starting the trial", self.ops.start, event.client
+        )
 
     def execute(self, event: Any) -> None:
         self._not_estopped()
@@ -186,53 +211,11 @@ class Console:
         self.worker.submit("starting the next arm", lambda: self.ops.pair_next(order), event.client)
 
     def capture(self, event: Any) -> None:
-        self.worker.submit("capturing the flat reference", lambda: self.report_all(
-            f"flat reference coverage {self.engine.capture_reference():.4f}"), event.client)
-
-    # --- the human's clicks ----------------------------------------------------------------
-    def image_click(self, event: viser.SceneNodePointerEvent) -> None:
-        started = time.perf_counter()
-        try:
-            ray = [tuple(event.ray_origin), tuple(event.ray_direction)]
-            if not all(len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
-                       for v in ray):
-                raise BadMessage(f"a click ray must be two triples of finite numbers, got {ray!r}")
-            if not self.control.holds(event.client_id):
-                raise ActionError("you are observing: press 'Take control' to act")
-            if self.state.settings.actor != HUMAN:
-                raise ActionError(f"the actor is {self.state.settings.actor}: choose 'human' to click actions")
-            if self.worker.slot.busy:
-                raise EngineBusy("the robot is moving: clicks are ignored until the step ends")
-            pixel = self.layout.ray_to_pixel(0, *ray)
-            if pixel is None:
-                raise ActionError("that click is off the image")
-            self._handle_click(pixel)
-        except BadMessage as error:
-            log.warning("bad message from client %s: %s", event.client_id, error)
-            self.notify(event.client, "Bad input", str(error), "red")
-        except (ActionError, EngineBusy) as error:
-            self.notify(event.client, "Click ignored", str(error), "yellow")
-        finally:
-            self.click_log.append((started, time.perf_counter() - started))
-            self.refresh()
-
-    def _handle_click(self, pixel: tuple[float, float]) -> None:
-        with self.lock:
-            state, observation = self.state, self.engine.last
-            if state.pending is None:
-                if observation is None or observation.result is None or self.engine.trial is None:
-                    raise ActionError("no analysed frame yet: start a trial first")
-                if not observation.result.mask[int(pixel[1]), int(pixel[0])]:
-                    raise ActionError("the operation point must be on the cloth")
-                state.pending, state.second, state.planned = pixel, None, None
-            else:
-                state.planned = PixelAction.from_clicks(state.pending, pixel, self.engine.config.stretch_px,
-                                                        frame_index=observation.frame.index)
-                state.second, state.pending = pixel, None
-
-    def cancel(self, event: Any) -> None:
-        with self.lock:
-            self.state.clear_clicks()
+        self.worker.submit(
+            "capturing the flat reference",
+            lambda: self.report_all(f"flat reference coverage {self.engine.capture_reference():.4f}"),
+            event.client,
+        )
 
     # --- display ------------------------------------------------------------------------------
     def refresh(self) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 from perception.errors import USER_ERRORS
 
@@ -80,11 +80,18 @@ class ActionSlot:
         return self._lock.locked()
 
 
-Notify = Callable[[Any, str, str, str], None]  # (client, title, body, colour)
+Colour = Literal["blue", "red", "green", "yellow"]  # a notification's, by what it says
+Notify = Callable[[Any, str, str, Colour], None]  # (client, title, body, colour)
 
 
-def guarded(handler: Callable[[Any], None], control: ControlLock, notify: Notify, after: Callable[[], None],
-            needs_control: bool = True, revert: Callable[[Any], None] | None = None) -> Callable[[Any], None]:
+def guarded(
+    handler: Callable[[Any], None],
+    control: ControlLock,
+    notify: Notify,
+    after: Callable[[], None],
+    needs_control: bool = True,
+    revert: Callable[[Any], None] | None = None,
+) -> Callable[[Any], None]:
     """A GUI callback: control check, then the handler; a refused or bad input is reverted on the
     client's handle, an expected error becomes a notification to the client that caused it, a
     bad message is also logged, and anything else is logged with its traceback — the server lives."""

@@ -50,8 +50,10 @@ def access_token(host: str, allow_remote: bool) -> str | None:
     if is_loopback(host):
         return None
     if not allow_remote:
-        raise ConfigError(f"--host {host} would let anyone on that network drive the robot; "
-                          "add --allow-remote if that is what you want")
+        raise ConfigError(
+            f"--host {host} would let anyone on that network drive the robot; "
+            "add --allow-remote if that is what you want"
+        )
     return secrets.token_urlsafe(16)
 
 
@@ -79,7 +81,7 @@ class Gate:
         if self.token:
             if path != self.prefix() and not path.startswith(self.prefix() + "/"):
                 return refusal(http.HTTPStatus.FORBIDDEN, "open the console with the URL it printed (token)")
-            path = path[len(self.prefix()):] or "/"
+            path = path[len(self.prefix()) :] or "/"
         if request.headers.get("Upgrade", "").lower() == "websocket":
             origin = request.headers.get("Origin")
             if origin != f"http://{host}":
@@ -117,8 +119,10 @@ def check_port_free(host: str, port: int) -> None:
         try:
             probe.bind((host, port))
         except OSError as error:
-            raise ConfigError(f"port {port} on {host} is in use ({error.strerror}): stop the other "
-                              "server or pass another --port") from None
+            raise ConfigError(
+                f"port {port} on {host} is in use ({error.strerror}): stop the other "
+                "server or pass another --port"
+            ) from None
 
 
 @contextlib.contextmanager

@@ -24,7 +24,9 @@ if TYPE_CHECKING:
     from .console import Console
 
 STEPS_HEADER = "| step | actor | rC | note |\n|---|---|---|---|"
-PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(f"{p} → {HUMAN}" for p in available_policies())
+PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(
+    f"{p} → {HUMAN}" for p in available_policies()
+)
 
 
 @dataclass
@@ -54,8 +56,10 @@ class Pages:
         with panel.pair_folder:
             order = client.gui.add_dropdown("Order", PAIR_ORDERS, initial_value=f"{HUMAN} → mword")
             button = client.gui.add_button("Start pair / next arm", color="blue")
-            table = client.gui.add_markdown("_Two arms on the same task and seed, each from the same initial "
-                                            "state. An arm ends at the stop rule or when you press the button._")
+            table = client.gui.add_markdown(
+                "_Two arms on the same task and seed, each from the same initial "
+                "state. An arm ends at the stop rule or when you press the button._"
+            )
         page = Page(client, panel, image, order, table)
         guard = c.guard
         panel.estop.on_click(guard(c.estop, needs_control=False))
@@ -65,19 +69,22 @@ class Pages:
         panel.start.on_click(guard(c.start_trial))
         panel.execute.on_click(guard(c.execute))
         panel.enter.on_trigger(guard(c.execute))
-        panel.cancel.on_click(guard(c.cancel))
-        panel.escape.on_trigger(guard(c.cancel))
+        panel.cancel.on_click(guard(c.clicks.cancel))
+        panel.escape.on_trigger(guard(c.clicks.cancel))
         panel.capture.on_click(guard(c.capture))
         panel.auto.on_update(guard(c.set_auto, revert=lambda e: panel.revert_auto(c.state.auto_run)))
         button.on_click(guard(lambda e: c.pair_next(e, str(order.value))))
         for name in SETTINGS:
-            panel.inputs[name].on_update(guard(
-                lambda event, name=name: self._edit(name, event),
-                revert=lambda event, name=name: panel.revert(name, c.state.settings.values()[name])))
+            panel.inputs[name].on_update(
+                guard(
+                    lambda event, name=name: self._edit(name, event),
+                    revert=lambda event, name=name: panel.revert(name, c.state.settings.values()[name]),
+                )
+            )
         for box in panel.layers.values():
             box.on_update(lambda _: None)  # read per frame: the page's own view
         panel.reset_view.on_click(lambda event: fit(client, c.layout))
-        image.on_click(c.image_click)
+        image.on_click(c.clicks.on_click)
         keep_flat(client, c.layout)
         with self._lock:
             self.pages[client.client_id] = page
@@ -106,27 +113,52 @@ class Pages:
         if trial is not None and trial.stop_reason:
             stage = "stopped"
         elif trial is not None:
-            stage = ("policy" if state.settings.actor != HUMAN else
-                     "ready" if state.planned else "second" if state.pending else "first")
+            stage = (
+                "policy"
+                if state.settings.actor != HUMAN
+                else "ready"
+                if state.planned
+                else "second"
+                if state.pending
+                else "first"
+            )
         facts = status.StatusFacts(
-            viewer=page.client.client_id, controller=c.control.holder, robot=c.rig.robot.state(),
+            viewer=page.client.client_id,
+            controller=c.control.holder,
+            robot=c.rig.robot.state(),
             moving_s=None if state.moving_since is None else time.monotonic() - state.moving_since,
-            busy=busy, actor=state.settings.actor, step=trial.steps if trial else None,
-            max_steps=engine.config.stop.max_steps, relative=engine.relative(trial.coverages[-1])
-            if trial and trial.coverages else None, target=engine.config.stop.target_relative_coverage,
-            stop_reason=trial.stop_reason if trial else None, estop=c.ops.estopped, stage=stage,
-            message=c.messages.get(page.client.client_id))
+            busy=busy,
+            actor=state.settings.actor,
+            step=trial.steps if trial else None,
+            max_steps=engine.config.stop.max_steps,
+            relative=engine.relative(trial.coverages[-1]) if trial and trial.coverages else None,
+            target=engine.config.stop.target_relative_coverage,
+            stop_reason=trial.stop_reason if trial else None,
+            estop=c.ops.estopped,
+            stage=stage,
+            message=c.messages.get(page.client.client_id),
+        )
         # viser renders markdown's raw HTML unsanitised: messages (which may quote client input) are escaped
-        text = status.strip(facts) + (f"  \n<small>{html.escape(facts.message)}</small>" if facts.message else "")
+        text = status.strip(facts) + (
+            f"  \n<small>{html.escape(facts.message)}</small>" if facts.message else ""
+        )
         plan = state.planned if state.settings.actor == HUMAN else state.proposal
         return PanelView(
-            banner=status.banner(facts), status=text,
+            banner=status.banner(facts),
+            status=text,
             steps_table=STEPS_HEADER + "\n" + "\n".join(state.rows[-10:]) if state.rows else "",
-            settings=state.settings.values(), auto_run=state.auto_run,
-            controlling=c.control.holds(page.client.client_id), someone_controls=c.control.holder is not None,
-            busy=busy is not None, estop=c.ops.estopped,
-            can_execute=busy is None and not c.ops.estopped and plan is not None and trial is not None
-            and not trial.stop_reason)
+            settings=state.settings.values(),
+            auto_run=state.auto_run,
+            controlling=c.control.holds(page.client.client_id),
+            someone_controls=c.control.holder is not None,
+            busy=busy is not None,
+            estop=c.ops.estopped,
+            can_execute=busy is None
+            and not c.ops.estopped
+            and plan is not None
+            and trial is not None
+            and not trial.stop_reason,
+        )
 
     def refresh(self) -> None:
         c = self.console
@@ -147,7 +179,9 @@ class Pages:
         with c.lock:
             observation = None if c.worker.slot.busy else c.engine.last
             proposal = state.proposal if state.settings.actor != HUMAN else None
-            return Marks(observation, state.settings.actor, state.pending, state.second, state.planned, proposal)
+            return Marks(
+                observation, state.settings.actor, state.pending, state.second, state.planned, proposal
+            )
 
     def send_frame(self, image: np.ndarray) -> int:
         """Compose and send the frame to every page whose picture changed; returns pages sent."""
@@ -156,7 +190,14 @@ class Pages:
             pages = list(self.pages.values())
         composed: dict[tuple, np.ndarray] = {}
         sent = 0
-        drawn = (id(marks.observation), marks.actor, marks.pending, marks.second, marks.planned, marks.proposal)
+        drawn = (
+            id(marks.observation),
+            marks.actor,
+            marks.pending,
+            marks.second,
+            marks.planned,
+            marks.proposal,
+        )
         for page in pages:
             flags = {name: bool(box.value) for name, box in page.panel.layers.items()}
             key = (*drawn, tuple(flags.items()))

@@ -17,8 +17,13 @@ from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
 from .settings import TASKS, TrialSettings
 
 SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
-LAYERS = (("heatmap", "Heatmap"), ("arrows", "Per-block arrows"), ("center_block", "Centre block"),
-          ("com", "Centre of mass"), ("action", "Proposal / plan"))
+LAYERS = (
+    ("heatmap", "Heatmap"),
+    ("arrows", "Per-block arrows"),
+    ("center_block", "Centre block"),
+    ("com", "Centre of mass"),
+    ("action", "Proposal / plan"),
+)
 SHORTCUTS = "**Keys:** Enter = Execute · Esc = cancel clicks"
 
 
@@ -40,14 +45,17 @@ class PanelView:
 
 def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
     colour = f"rgb({bgr[2]},{bgr[1]},{bgr[0]})"
-    return (f'<div style="display:flex;gap:6px;align-items:center;font-size:0.85em">'
-            f'<span style="width:14px;height:14px;background:{colour};border:1px solid #333;'
-            f'flex:none"></span>{label}</div>')
+    return (
+        f'<div style="display:flex;gap:6px;align-items:center;font-size:0.85em">'
+        f'<span style="width:14px;height:14px;background:{colour};border:1px solid #333;'
+        f'flex:none"></span>{label}</div>'
+    )
 
 
 class ClientPanel:
-    def __init__(self, client: viser.ClientHandle, settings: TrialSettings, actors: tuple[str, ...],
-                 sim: bool) -> None:
+    def __init__(
+        self, client: viser.ClientHandle, settings: TrialSettings, actors: tuple[str, ...], sim: bool
+    ) -> None:
         self.client = client
         gui = client.gui
         self._sent: dict[tuple[int, str], Any] = {}
@@ -60,24 +68,35 @@ class ClientPanel:
         self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
         self.plot = gui.add_uplot(
             self.series_data([], settings.max_steps, settings.target_rc),
-            (viser.uplot.Series(label="step"),
-             viser.uplot.Series(label="this trial", stroke="#d62728", width=2),
-             viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
-             viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
-             viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0))),
-            title="rC per step — solid: this trial · dashed: pair arms · grey: target", aspect=2.0,
+            (
+                viser.uplot.Series(label="step"),
+                viser.uplot.Series(label="this trial", stroke="#d62728", width=2),
+                viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
+                viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
+                viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0)),
+            ),
+            title="rC per step — solid: this trial · dashed: pair arms · grey: target",
+            aspect=2.0,
             legend=viser.uplot.Legend(show=False),
-            scales={"x": viser.uplot.Scale(time=False, auto=True),
-                    "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05))},
-            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)),
-                  viser.uplot.Axis(label="rC")))
+            scales={
+                "x": viser.uplot.Scale(time=False, auto=True),
+                "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05)),
+            },
+            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label="rC")),
+        )
         with gui.add_folder("Trial"):
             self.inputs: dict[str, Any] = {
                 "actor": gui.add_dropdown("Actor", actors, initial_value=settings.actor),
                 "task": gui.add_dropdown("Task", TASKS, initial_value=settings.task, visible=sim),
                 "seed": gui.add_number("Seed", settings.seed, min=0, step=1, visible=sim),
-                "stretch_px": gui.add_number("Stretch (px)", settings.stretch_px, min=10.0, max=400.0, step=5.0,
-                                             hint="Fixed push distance shared by the human and mWORD"),
+                "stretch_px": gui.add_number(
+                    "Stretch (px)",
+                    settings.stretch_px,
+                    min=10.0,
+                    max=400.0,
+                    step=5.0,
+                    hint="Fixed push distance shared by the human and mWORD",
+                ),
                 "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
                 "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
             }
@@ -93,16 +112,19 @@ class ClientPanel:
             self.layers = {name: gui.add_checkbox(label, True) for name, label in LAYERS}
             gui.add_html("".join(_html_swatch(label, colour) for label, colour in LEGEND))
             gui.add_image(colour_bar()[..., ::-1], label=None, format="png")
-            gui.add_markdown(f"_Heatmap: wrinkle magnitude on a fixed scale, 0 (no tint) → "
-                             f"{HEATMAP_FULL_SCALE:g} (yellow)._")
+            gui.add_markdown(
+                f"_Heatmap: wrinkle magnitude on a fixed scale, 0 (no tint) → "
+                f"{HEATMAP_FULL_SCALE:g} (yellow)._"
+            )
         with gui.add_folder("View", expand_by_default=False):
             self.reset_view = gui.add_button("Reset view", color="gray")
         self.enter = gui.add_command("Execute", hotkey="enter", description="Execute the planned push")
         self.escape = gui.add_command("Cancel clicks", hotkey="escape", description="Forget the clicks")
 
     @staticmethod
-    def series_data(current: list[float], max_steps: int, target: float,
-                    arms: tuple[list[float], ...] = ()) -> tuple[np.ndarray, ...]:
+    def series_data(
+        current: list[float], max_steps: int, target: float, arms: tuple[list[float], ...] = ()
+    ) -> tuple[np.ndarray, ...]:
         """x = step numbers 0..n (at least the step budget, growing past it), the trial's rC, up
         to two pair arms (not padded past their end) and the target line."""
         length = max([len(current), *[len(a) for a in arms], max_steps + 1])
@@ -148,9 +170,11 @@ class ClientPanel:
 
     def revert_auto(self, value: bool) -> None:
         if self.auto.value != value:
-            self.auto.value = value
+            self.auto.value = value  # type: ignore[misc]  # viser's stub marks it read-only; it is not
 
     def plot_data(self, data: tuple[np.ndarray, ...]) -> None:
         old = self.plot.data
-        if len(old) != len(data) or not all(np.array_equal(a, b, equal_nan=True) for a, b in zip(old, data)):
+        if len(old) != len(data) or not all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(old, data, strict=True)
+        ):
             self.plot.data = data

@@ -68,8 +68,13 @@ class Picture:
         observation = marks.observation
         analysed = observation is not None and observation.result is not None
         if analysed and any(flags[name] for name in ("heatmap", "arrows", "com", "center_block")):
-            layers = OverlayLayers(heatmap=flags["heatmap"], arrows=flags["arrows"], com=flags["com"],
-                                   center_block=flags["center_block"], action=False)
+            layers = OverlayLayers(
+                heatmap=flags["heatmap"],
+                arrows=flags["arrows"],
+                com=flags["com"],
+                center_block=flags["center_block"],
+                action=False,
+            )
             drawn, mask = self._mword_layer(observation, layers)
             cv2.copyTo(drawn, mask, out)
         if flags["action"] and analysed and marks.proposal is not None:

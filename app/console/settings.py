@@ -34,7 +34,12 @@ class TrialSettings:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-LIMITS = {"seed": (0, 2**31 - 1), "stretch_px": (10.0, 400.0), "max_steps": (1, 10_000), "target_rc": (0.5, 1.0)}
+LIMITS = {
+    "seed": (0, 2**31 - 1),
+    "stretch_px": (10.0, 400.0),
+    "max_steps": (1, 10_000),
+    "target_rc": (0.5, 1.0),
+}
 
 
 def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:

@@ -39,14 +39,20 @@ class StatusFacts:
     message: str | None  # for this client only
 
 
-BANNER = ('<div style="padding:8px 10px;border-radius:6px;font-weight:700;font-size:1.1em;'
-          'background:{background};color:{colour}">{text}</div>')
+BANNER = (
+    '<div style="padding:8px 10px;border-radius:6px;font-weight:700;font-size:1.1em;'
+    'background:{background};color:{colour}">{text}</div>'
+)
 
 
 def banner(facts: StatusFacts) -> str:
     """HTML: whose the console is, on every page; the e-stop above everything."""
     if facts.estop:
-        text, background, colour = "E-STOP ENGAGED — the robot will not move until released", "#c92a2a", "#fff"
+        text, background, colour = (
+            "E-STOP ENGAGED — the robot will not move until released",
+            "#c92a2a",
+            "#fff",
+        )
     elif facts.controller == facts.viewer:
         text, background, colour = "You have control", "#2b8a3e", "#fff"
     elif facts.controller is None:
@@ -83,6 +89,13 @@ def strip(facts: StatusFacts) -> str:
 
 
 def hint(facts: StatusFacts) -> str:
-    stage = ("estop" if facts.estop else "busy" if facts.busy else
-             "observing" if facts.controller != facts.viewer else facts.stage)
+    stage = (
+        "estop"
+        if facts.estop
+        else "busy"
+        if facts.busy
+        else "observing"
+        if facts.controller != facts.viewer
+        else facts.stage
+    )
     return "_" + HINTS[stage].format(actor=facts.actor, busy=facts.busy or "") + "_"

@@ -11,9 +11,8 @@ import dataclasses
 import html
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
-
 from pathlib import Path
 
 from ..actions import ActionError, PixelAction
@@ -41,9 +40,15 @@ class ConsoleState:
 
 
 class TrialOps:
-    def __init__(self, engine: TrialEngine, state: ConsoleState, lock: threading.RLock,
-                 report: Callable[[str], None], changed: Callable[[], None],
-                 holds: Callable[[int | None], bool]) -> None:
+    def __init__(
+        self,
+        engine: TrialEngine,
+        state: ConsoleState,
+        lock: threading.RLock,
+        report: Callable[[str], None],
+        changed: Callable[[], None],
+        holds: Callable[[int | None], bool],
+    ) -> None:
         self.engine, self.state, self.lock = engine, state, lock
         self.report, self.changed, self.holds = report, changed, holds
         self._policy: tuple[tuple[str, Path | None], Policy] | None = None
@@ -71,8 +76,11 @@ class TrialOps:
         """The panel's stretch and stop rule, read at trial start so a trial keeps one."""
         s, mword = self.state.settings, self.engine.config.mword
         stretch = dataclasses.replace(mword.stretch, fixed_px=s.stretch_px)
-        return dataclasses.replace(self.engine.config, mword=dataclasses.replace(mword, stretch=stretch),
-                                   stop=StopRule(s.target_rc, s.max_steps))
+        return dataclasses.replace(
+            self.engine.config,
+            mword=dataclasses.replace(mword, stretch=stretch),
+            stop=StopRule(s.target_rc, s.max_steps),
+        )
 
     def new_trial(self) -> None:
         with self.lock:
@@ -93,8 +101,11 @@ class TrialOps:
         with self.lock:
             plan = self.state.planned if self.state.settings.actor == HUMAN else self.state.proposal
         if plan is None:
-            raise ActionError("nothing to execute: click the operation point, then the direction"
-                              if self.state.settings.actor == HUMAN else "no proposal yet: start a trial")
+            raise ActionError(
+                "nothing to execute: click the operation point, then the direction"
+                if self.state.settings.actor == HUMAN
+                else "no proposal yet: start a trial"
+            )
         return plan
 
     def push(self, plan: PixelAction) -> None:
@@ -108,9 +119,12 @@ class TrialOps:
                 self.state.moving_since = None
         self.after_step(record)
         metres = record.action["metres"] if record.action else None
-        shortened = (f" (push shortened to {metres['distance'] * 100:.1f} of "
-                     f"{metres['requested_distance'] * 100:.1f} cm to stay in reach)"
-                     if metres and metres["distance"] < metres["requested_distance"] else "")
+        shortened = (
+            f" (push shortened to {metres['distance'] * 100:.1f} of "
+            f"{metres['requested_distance'] * 100:.1f} cm to stay in reach)"
+            if metres and metres["distance"] < metres["requested_distance"]
+            else ""
+        )
         self.report(f"step {record.step}: rC {record.relative_coverage or 0:.3f}{shortened}")
 
     def auto_run(self, owner: int) -> None:
@@ -142,7 +156,9 @@ class TrialOps:
             first = self.engine.trial
             if first is not None:
                 with self.lock:
-                    self.state.rows = [f"| 0 | start | {self.engine.relative(first.coverages[0]) or 0:.3f} | |"]
+                    self.state.rows = [
+                        f"| 0 | start | {self.engine.relative(first.coverages[0]) or 0:.3f} | |"
+                    ]
         with self.lock:
             self.state.clear_clicks()
             if self.state.auto_run:
@@ -152,15 +168,22 @@ class TrialOps:
     def add_row(self, record: StepRecord) -> None:
         robot = record.robot or {}
         metres = (record.action or {}).get("metres") or {}
-        notes = [n for n in (
-            "E-STOPPED" if record.estopped else None,
-            f"fault: {record.fault}" if record.fault else None,
-            "shortened" if metres and metres["distance"] < metres["requested_distance"] else None,
-            robot.get("message") if robot.get("message") not in (None, "pushed") else None,
-            record.frame_error) if n]
+        notes = [
+            n
+            for n in (
+                "E-STOPPED" if record.estopped else None,
+                f"fault: {record.fault}" if record.fault else None,
+                "shortened" if metres and metres["distance"] < metres["requested_distance"] else None,
+                robot.get("message") if robot.get("message") not in (None, "pushed") else None,
+                record.frame_error,
+            )
+            if n
+        ]
         with self.lock:
-            self.state.rows.append(f"| {record.step} | {record.policy} | "
-                                   f"{record.relative_coverage or 0:.3f} | {html.escape('; '.join(notes))} |")
+            self.state.rows.append(
+                f"| {record.step} | {record.policy} | "
+                f"{record.relative_coverage or 0:.3f} | {html.escape('; '.join(notes))} |"
+            )
 
     def update_proposal(self) -> None:
         with self.lock:
@@ -177,8 +200,9 @@ class TrialOps:
         s = self.state.settings
         if self.state.pair is None or self.state.pair.done:
             first, second = (part.strip() for part in order.split("→"))
-            self.state.pair = TrialPair(self.engine, s.task if self.sim else None, s.seed if self.sim else None,
-                                        (first, second))
+            self.state.pair = TrialPair(
+                self.engine, s.task if self.sim else None, s.seed if self.sim else None, (first, second)
+            )
         self.new_trial()
         self.engine.config = self.trial_config()
         pair = self.state.pair

@@ -42,13 +42,25 @@ class ImageLayout:
     def extent(self) -> tuple[float, float]:
         return self.count + GAP * (self.count - 1), self.render_h
 
-    def add_image(self, scene: viser.SceneApi, k: int, image: np.ndarray, quality: int = 80) -> viser.ImageHandle:
-        return scene.add_image(f"/image_{k}", image, self.render_w, self.render_h, format="jpeg",
-                               jpeg_quality=quality, wxyz=FLIPPED, position=self.position(k),
-                               cast_shadow=False, receive_shadow=False)
+    def add_image(
+        self, scene: viser.SceneApi, k: int, image: np.ndarray, quality: int = 80
+    ) -> viser.ImageHandle:
+        return scene.add_image(
+            f"/image_{k}",
+            image,
+            self.render_w,
+            self.render_h,
+            format="jpeg",
+            jpeg_quality=quality,
+            wxyz=FLIPPED,
+            position=self.position(k),
+            cast_shadow=False,
+            receive_shadow=False,
+        )
 
-    def ray_to_pixel(self, k: int, origin: tuple[float, float, float],
-                     direction: tuple[float, float, float]) -> tuple[float, float] | None:
+    def ray_to_pixel(
+        self, k: int, origin: tuple[float, float, float], direction: tuple[float, float, float]
+    ) -> tuple[float, float] | None:
         """Pixel of image k under a click ray (None: off it). Node (x, y) = world (x − x_k, −y);
         pixel (u, v) sits at node ((u/W − ½)·render_w, (v/H − ½)·render_h, 0)."""
         if abs(direction[2]) < 1e-9:
@@ -87,8 +99,11 @@ def is_flat(camera: viser.CameraHandle, tolerance: float = 1e-3) -> bool:
     position, target = np.asarray(camera.position), np.asarray(camera.look_at)
     up = np.asarray(camera.up_direction)
     sideways = np.linalg.norm((target - position)[:2])
-    return bool(sideways < tolerance * max(abs(position[2] - target[2]), 1e-6)
-                and np.allclose(up, (0.0, 1.0, 0.0), atol=1e-3) and position[2] > target[2])
+    return bool(
+        sideways < tolerance * max(abs(position[2] - target[2]), 1e-6)
+        and np.allclose(up, (0.0, 1.0, 0.0), atol=1e-3)
+        and position[2] > target[2]
+    )
 
 
 def keep_flat(client: viser.ClientHandle, layout: ImageLayout) -> None:

@@ -15,10 +15,9 @@ from typing import Any
 
 from perception.errors import USER_ERRORS
 
-from .control import ActionSlot
+from .control import ActionSlot, Notify
 
 log = logging.getLogger("mword.console")
-Notify = Callable[[Any, str, str, str], None]
 
 
 class Worker:

@@ -42,9 +42,16 @@ def export_html(folders: list[Path], out: Path) -> Path:
         config = session_config(session)
         steps = [render_step(session, i, config) for i in range(len(session.steps))]
         target = (session.header.get("config", {}).get("stop") or {}).get("target_relative_coverage", 0.99)
-        columns.append({"title": session_title(session), "colour": hex_colour(str(session.header.get("policy"))),
-                        "frames": [_jpeg_data_uri(s.image) for s in steps], "captions": [s.text for s in steps],
-                        "relatives": relatives(session), "target": target})
+        columns.append(
+            {
+                "title": session_title(session),
+                "colour": hex_colour(str(session.header.get("policy"))),
+                "frames": [_jpeg_data_uri(s.image) for s in steps],
+                "captions": [s.text for s in steps],
+                "relatives": relatives(session),
+                "target": target,
+            }
+        )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(TEMPLATE.replace("__DATA__", script_json(columns)), encoding="utf-8")
@@ -53,7 +60,8 @@ def export_html(folders: list[Path], out: Path) -> Path:
 
 TEMPLATE = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>mword session replay</title>
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
+<meta http-equiv="Content-Security-Policy"
+ content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
 <style>
  body { font-family: system-ui, sans-serif; margin: 1em 1.5em; color: #222; }
  .row { display: flex; gap: 1em; }
@@ -112,7 +120,8 @@ for (let i = 0; i <= last; i += Math.max(1, Math.ceil(last / 12))) {
   add("text", {x: px(i), y: H - B + 16, "font-size": 11, "text-anchor": "middle"}, String(i));
 }
 add("text", {x: (L + W - R) / 2, y: H - 6, "font-size": 12, "text-anchor": "middle"}, "step");
-add("text", {x: 14, y: (T + H - B) / 2, "font-size": 12, transform: `rotate(-90 14 ${(T + H - B) / 2})`}, "rC");
+const middle = (T + H - B) / 2;
+add("text", {x: 14, y: middle, "font-size": 12, transform: `rotate(-90 14 ${middle})`}, "rC");
 const target = columns[0].target;
 add("line", {x1: L, x2: W - R, y1: py(target), y2: py(target), stroke: "#888", "stroke-dasharray": "4 3"});
 add("text", {x: W - R, y: py(target) - 4, "font-size": 10, "text-anchor": "end"}, "target " + target);
@@ -122,7 +131,8 @@ columns.forEach((column, k) => {
   add("text", {x: L + 8, y: 14 + 16 * k, "font-size": 12, fill: column.colour},
       (k ? "- - " : "— ") + column.title);
 });
-const cursor = add("line", {x1: L, x2: L, y1: T, y2: H - B, stroke: "#000", "stroke-width": 1.5, id: "cursor"});
+const cursor = add("line", {x1: L, x2: L, y1: T, y2: H - B, stroke: "#000", "stroke-width": 1.5,
+                             id: "cursor"});
 function show(step) {
   slider.value = step;
   document.getElementById("label").textContent = `step ${step} of ${longest - 1}`;

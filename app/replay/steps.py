@@ -46,9 +46,19 @@ def image_size(session: Session) -> tuple[int, int]:
 def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
     width, height = size
     image = np.full((height, width, 3), 60, np.uint8)
-    cv2.putText(image, "frame unavailable", (20, height // 2 - 10), cv2.FONT_HERSHEY_SIMPLEX, 1.0, WHITE, 2,
-                cv2.LINE_AA)
-    cv2.putText(image, reason[:60], (20, height // 2 + 30), cv2.FONT_HERSHEY_SIMPLEX, 0.55, WHITE, 1, cv2.LINE_AA)
+    cv2.putText(
+        image,
+        "frame unavailable",
+        (20, height // 2 - 10),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        1.0,
+        WHITE,
+        2,
+        cv2.LINE_AA,
+    )
+    cv2.putText(
+        image, reason[:60], (20, height // 2 + 30), cv2.FONT_HERSHEY_SIMPLEX, 0.55, WHITE, 1, cv2.LINE_AA
+    )
     return image
 
 
@@ -85,7 +95,9 @@ def step_facts(session: Session, index: int) -> str:
             pass
     metres = (step.action or {}).get("metres") or {}
     if metres.get("requested_distance") and metres.get("distance", 0) < metres["requested_distance"]:
-        parts.append(f"push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm")
+        parts.append(
+            f"push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm"
+        )
     if step.estopped:
         parts.append("E-STOPPED")
     message = (step.robot or {}).get("message")
@@ -99,7 +111,9 @@ def step_facts(session: Session, index: int) -> str:
         parts.append(f"next: {taken.policy} push from ({start[0]:.0f}, {start[1]:.0f})")
     elif taken is None:
         reason = (session.outcome or {}).get("stop_reason")
-        parts.append(f"end: {reason}" if reason else "end: no stop reason recorded (cut off or an older session)")
+        parts.append(
+            f"end: {reason}" if reason else "end: no stop reason recorded (cut off or an older session)"
+        )
     return " · ".join(parts)
 
 
@@ -117,7 +131,9 @@ def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep
     step = session.steps[index]
     image, problem = load_frame(session, step)
     if image is None:
-        return ReplayStep(placeholder(image_size(session), problem), step_facts(session, index) + f" · {problem}")
+        return ReplayStep(
+            placeholder(image_size(session), problem), step_facts(session, index) + f" · {problem}"
+        )
     try:
         image = draw_overlay(image, analyze(image, config), LAYERS)
     except PerceptionError:
@@ -132,7 +148,9 @@ def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep
 
 def session_title(session: Session) -> str:
     header = session.header
-    where = f"{header.get('task')} seed {header.get('seed')}" if header.get("task") else header.get("backend", "")
+    where = (
+        f"{header.get('task')} seed {header.get('seed')}" if header.get("task") else header.get("backend", "")
+    )
     pair = f" · pair {header['pair_id']} arm {header.get('pair_arm')}" if header.get("pair_id") else ""
     return f"{header.get('policy')} · {where} · {header.get('id')}{pair}"
 

@@ -54,10 +54,11 @@ class ReplayPage:
 
 
 class ReplayViewer:
-    def __init__(self, folders: list[Path], host: str = "127.0.0.1", port: int = 8081,
-                 token: str | None = None) -> None:
+    def __init__(
+        self, folders: list[Path], host: str = "127.0.0.1", port: int = 8081, token: str | None = None
+    ) -> None:
         self.sessions = [load_session(folder) for folder in folders]
-        for session, folder in zip(self.sessions, folders):
+        for session, folder in zip(self.sessions, folders, strict=True):
             if not session.steps:
                 raise SessionError(f"{folder}: the session has no steps yet")
         self.configs = [session_config(s) for s in self.sessions]
@@ -68,11 +69,12 @@ class ReplayViewer:
         self._lock = threading.Lock()
         self.pages: dict[int, ReplayPage] = {}
         self.server = start_server(host, port, token)
-        self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False,
-                                        show_share_button=False)
+        self.server.gui.configure_theme(
+            control_width="large", dark_mode=False, show_logo=False, show_share_button=False
+        )
         self.server.gui.main_panel.dock_right()
         self.server.on_client_connect(self._connect)
-        self.server.on_client_disconnect(lambda client: self.pages.pop(client.client_id, None))
+        self.server.on_client_disconnect(self._disconnect)
         self._running = True
         self._player = threading.Thread(target=self._play_loop, name="replay-play", daemon=True)
         self._player.start()
@@ -92,8 +94,10 @@ class ReplayViewer:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         gui = client.gui
-        images = [self.layout.add_image(client.scene, k, self.rendered(k, 0)[0], quality=88)
-                  for k in range(len(self.sessions))]
+        images = [
+            self.layout.add_image(client.scene, k, self.rendered(k, 0)[0], quality=88)
+            for k in range(len(self.sessions))
+        ]
         slider = gui.add_slider("Step", 0, max(1, self.longest - 1), 1, 0, disabled=self.longest < 2)
         playing = gui.add_checkbox("Play", False, hint=f"advance one step every {PLAY_PERIOD_S} s")
         captions = []
@@ -102,17 +106,34 @@ class ReplayViewer:
             gui.add_html(f'<b style="color:{colour}">{html.escape(session_title(session))}</b>')
             captions.append(gui.add_markdown(""))
         series = [viser.uplot.Series(label="step")]
-        series += [viser.uplot.Series(label=html.escape(session_title(s))[:32], width=2,
-                                      stroke=hex_colour(str(s.header.get("policy"))),
-                                      dash=(6.0, 4.0) if k else None)
-                   for k, s in enumerate(self.sessions)]
-        series.append(viser.uplot.Series(label="current step", stroke="#000000", width=0,
-                                         points={"show": True, "size": 10, "fill": "#000000"}))
-        plot = gui.add_uplot(plot_series(self.sessions, 0), tuple(series), title="Relative coverage (rC) per step",
-                             aspect=1.6, scales={"x": viser.uplot.Scale(time=False, auto=True),
-                                                 "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05))},
-                             axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)),
-                                   viser.uplot.Axis(label="rC")))
+        series += [
+            viser.uplot.Series(
+                label=html.escape(session_title(s))[:32],
+                width=2,
+                stroke=hex_colour(str(s.header.get("policy"))),
+                **({"dash": (6.0, 4.0)} if k else {}),
+            )
+            for k, s in enumerate(self.sessions)
+        ]
+        series.append(
+            viser.uplot.Series(
+                label="current step",
+                stroke="#000000",
+                width=0,
+                points={"show": True, "size": 10, "fill": "#000000"},
+            )
+        )
+        plot = gui.add_uplot(
+            plot_series(self.sessions, 0),
+            tuple(series),
+            title="Relative coverage (rC) per step",
+            aspect=1.6,
+            scales={
+                "x": viser.uplot.Scale(time=False, auto=True),
+                "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05)),
+            },
+            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label="rC")),
+        )
         reset = gui.add_button("Reset view", color="gray")
         page = ReplayPage(client, images, slider, playing, captions, plot)
         slider.on_update(lambda _: self.show(page, int(slider.value)))
@@ -120,6 +141,9 @@ class ReplayViewer:
         keep_flat(client, self.layout)
         self.pages[client.client_id] = page
         self.show(page, 0)
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        self.pages.pop(client.client_id, None)
 
     def show(self, page: ReplayPage, index: int) -> None:
         index = max(0, min(index, self.longest - 1))
