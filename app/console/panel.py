@@ -156,7 +156,7 @@ class ClientPanel:
         self.update(self.start, "disabled", observer or view.busy or view.estop)
         self.update(self.capture, "disabled", observer or view.busy or view.estop)
         self.update(self.execute, "disabled", observer or not view.can_execute)
-        self.update(self.cancel, "disabled", observer)
+        self.update(self.cancel, "disabled", observer or view.busy)
         self.update(self.take, "disabled", view.someone_controls)
         self.update(self.release, "disabled", observer)
         self.update(self.release_estop, "visible", view.estop)
