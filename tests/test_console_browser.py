@@ -10,6 +10,7 @@ import pytest
 from playwright.sync_api import expect
 
 from app.console import Console
+from app.console.view import is_flat
 from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.live import LiveCamera
 from robot.sim.rig import open_sim_rig
@@ -160,6 +161,15 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     pending = wait_for(lambda: console.state.pending, what="the first click")
     centre = blue_centroid(console.engine.last.frame.image)
     assert np.hypot(pending[0] - centre[0], pending[1] - centre[1]) < 4.0
+    page.keyboard.press("Escape")  # the documented shortcut: forget the clicks
+    wait_for(lambda: console.state.pending is None, what="Esc to cancel the click")
+    page.mouse.move(x0 + x, y0 + y)
+    page.mouse.down()
+    page.mouse.move(x0 + x + 150, y0 + y + 80, steps=8)  # a drag orbits viser's camera ...
+    page.mouse.up()
+    page.keyboard.press("ArrowLeft")  # ... and the arrow keys rotate it
+    page.wait_for_timeout(800)
+    assert is_flat(client.camera)  # ... but the view stays straight down (pan and zoom only)
     page.close()
 
 

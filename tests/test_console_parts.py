@@ -162,6 +162,33 @@ def test_a_remote_host_needs_the_flag_and_gets_a_token():
     assert len(access_token("0.0.0.0", allow_remote=True)) >= 16
 
 
+def test_a_remote_console_warns_and_prints_its_token_url(capsys):
+    from app.cli import _announce
+
+    _announce("mword console", "0.0.0.0", 8080, "tok123")
+    err = capsys.readouterr().err
+    assert "anyone on that network" in err and "http://0.0.0.0:8080/tok123/" in err
+
+
+def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
+    from app.engine import StopRule, TrialConfig, TrialEngine
+    from app.pairing import TrialPair
+    from app.session import load_session
+    from robot.sim.rig import open_sim_rig
+
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=1)), tmp_path)
+        pair = TrialPair(engine, "easy", 3, ("human", "mword"))
+        pair.next_arm()
+        first = engine.trial.folder
+        pair.next_arm()
+        second = engine.trial.folder
+        engine.close()
+    headers = [load_session(folder).header for folder in (first, second)]
+    assert headers[0]["pair_id"] == headers[1]["pair_id"] == pair.pair_id
+    assert [h["pair_arm"] for h in headers] == [1, 2]
+
+
 def test_serve_refuses_a_remote_host_without_the_flag(capsys):
     assert main(["serve", "--host", "0.0.0.0"]) == 2
     assert "--allow-remote" in capsys.readouterr().err
