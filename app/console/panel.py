@@ -14,7 +14,8 @@ import viser.uplot
 
 from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
 
-from .settings import TASKS, TrialSettings
+from ..trials import TASKS
+from .settings import TrialSettings
 
 SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
 LAYERS = (

@@ -12,9 +12,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
+from ..trials import TASKS
 from .control import BadMessage
-
-TASKS = ("easy", "hard")
 
 
 @dataclass
