@@ -146,14 +146,16 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.locator("canvas").first.wait_for()
         wait_for(lambda: (page.wait_for_timeout(100), len(images) >= 2)[1], what="the first frames")
-        page.wait_for_timeout(1500)  # textures decoded and drawn
-        shot = screenshot(page)
         canvas = page.locator("canvas").first.bounding_box()
         assert canvas["width"] < 1100  # beside the docked panel
-        left = shot[:, int(canvas["x"]) : int(canvas["x"] + canvas["width"] / 2)]
-        right = shot[:, int(canvas["x"] + canvas["width"] / 2) : int(canvas["x"] + canvas["width"])]
-        for half in (left, right):  # one session's blue cloth on each side
-            assert cloth_fraction(half) > 0.03
+
+        def both_halves_show_cloth():  # one session's blue cloth on each side, once decoded and drawn
+            shot = screenshot(page)
+            left = shot[:, int(canvas["x"]) : int(canvas["x"] + canvas["width"] / 2)]
+            right = shot[:, int(canvas["x"] + canvas["width"] / 2) : int(canvas["x"] + canvas["width"])]
+            return [shot] if min(cloth_fraction(left), cloth_fraction(right)) > 0.03 else None
+
+        shot = wait_for(both_halves_show_cloth, timeout=15, what="both sessions' frames on screen")[0]
         assert page.get_by_text("step 0 of").count() == 2
         other = browser.new_page(viewport={"width": 1100, "height": 700})
         other.goto(f"http://127.0.0.1:{viewer.server.get_port()}")

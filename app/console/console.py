@@ -73,18 +73,18 @@ class Console:
         self.messages: dict[int, str] = {}
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
+        self.clicks = HumanClicks(self)
+        self.fps = fps
+        self.frames_sent = 0
+        self.pages = Pages(self)  # before the server: a page may connect as soon as it listens
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )
         self.server.gui.main_panel.dock_right()
-        self.pages = Pages(self)
         self.server.on_client_connect(self.pages.connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.ops.update_proposal()
-        self.fps = fps
-        self.frames_sent = 0
-        self.clicks = HumanClicks(self)
         self._running = True
         self._frame_thread = threading.Thread(target=self._frame_loop, name="console-frames", daemon=True)
         self._frame_thread.start()

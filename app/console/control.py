@@ -97,6 +97,8 @@ def guarded(
     bad message is also logged, and anything else is logged with its traceback — the server lives."""
 
     def callback(event: Any) -> None:
+        if event.client_id is None:
+            return  # viser calls update callbacks for the server's own assignments (a revert): not a request
         try:
             if needs_control and not control.holds(event.client_id):
                 raise ActionError("you are observing: press 'Take control' to act")

@@ -46,6 +46,7 @@ class Pages:
         self.pages: dict[int, Page] = {}
         self.picture = Picture()
         self._lock = threading.Lock()
+        self._refreshing = threading.RLock()
         self._ticked = 0.0
 
     def connect(self, client: viser.ClientHandle) -> None:
@@ -161,6 +162,12 @@ class Pages:
         )
 
     def refresh(self) -> None:
+        """Show every page the state as it is now (callbacks, the worker and the frame loop all
+        call this; one at a time, so a page never gets two interleaved views)."""
+        with self._refreshing:
+            self._refresh()
+
+    def _refresh(self) -> None:
         c = self.console
         with self._lock:
             pages = list(self.pages.values())

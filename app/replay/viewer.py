@@ -136,11 +136,15 @@ class ReplayViewer:
         )
         reset = gui.add_button("Reset view", color="gray")
         page = ReplayPage(client, images, slider, playing, captions, plot)
-        slider.on_update(lambda _: self.show(page, int(slider.value)))
+        slider.on_update(lambda event: self._stepped(event, page))
         reset.on_click(lambda _: fit(client, self.layout))
         keep_flat(client, self.layout)
         self.pages[client.client_id] = page
         self.show(page, 0)
+
+    def _stepped(self, event: Any, page: ReplayPage) -> None:
+        if event.client_id is not None:  # not our own assignment in `show`
+            self.show(page, int(page.slider.value))
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         self.pages.pop(client.client_id, None)
