@@ -136,8 +136,11 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
         if engine.trial.stop_reason:
             break
         steps = engine.trial.steps
+        box = page.get_by_role("button", name="Execute").bounding_box()
+        # A plain mouse click, as a person's: Playwright's locator click first waits ~0.4 s for the
+        # button to be "stable" while software WebGL redraws the page.
         clicked = time.perf_counter()
-        page.get_by_role("button", name="Execute").click()
+        page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
         to_moving.append(until_visible(page, "moving ") - clicked)
         recorded = wait_for(
             lambda steps=steps: time.perf_counter() if engine.trial.steps > steps else None,
