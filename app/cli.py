@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -97,6 +98,10 @@ def _announce(what: str, host: str, port: int, token: str | None, detail: str = 
     print(f"{what} on {page_url(host, port, token)}{detail}; Ctrl-C to stop", file=sys.stderr, flush=True)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import BenchPlan, default_workers, run_bench
     from .progress import ProgressBar
@@ -105,6 +110,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
                            args.baseline, Path(args.sessions))
     workers = default_workers(args.workers)
+    # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
+    # worker processes are stopped, instead of orphans finishing trials into a folder nobody reads.
+    signal.signal(signal.SIGTERM, _interrupt)
     if args.ray is not False:
         _require_ray()
         runner: LocalRunner | RayRunner = RayRunner(args.ray, workers)

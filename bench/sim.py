@@ -1,7 +1,10 @@
-"""Simulated-world speed: physics step, one press–drag action, one render, task builds.
+"""Simulated-world speed: physics step, one render, one press–drag action, a whole 8-step mWORD
+trial, one mesh-oracle planning step, task builds.
 
-Targets (issue "simulated world"): one action ≤ 1.5 s wall, one render ≤ 30 ms, on this machine.
-The sim-time / wall-time ratio says how much faster (> 1) or slower than real time physics runs.
+Targets (issue 13): render ≤ 15 ms per 720² frame, one action ≤ 1.5 s wall, an 8-step trial
+≤ 20 s wall, on this machine. The sim-time / wall-time ratio says how much faster (> 1) or slower
+than real time physics runs. The model before issue 13 (main at 24c5a98, same machine):
+step 4.3 ms, render 8.7 ms, action 0.80 s, build easy 3.3 s / hard 4.8 s.
 
     python bench/sim.py [--actions 6]
 """
@@ -29,8 +32,10 @@ from robot.geometry import pixels_to_plane
 from robot.protocols import Push, TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
+from robot.sim.oracle import MeshOracle
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import build_task
+from robot.workspace import Workspace, longest_allowed_push
 
 
 def timed(function) -> float:
@@ -40,16 +45,21 @@ def timed(function) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--actions", type=int, default=6)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--actions", type=int, default=8)
     args = parser.parse_args()
 
     build_s = timed(lambda: SimWorld())
     world = SimWorld()
-    camera, robot = SimCamera(world), SimRobot(world)
+    camera = SimCamera(world)
+    robot = SimRobot(world, Workspace(world.config.workspace_lower, world.config.workspace_upper))
     config = world.config
-    print(f"world: {config.grid}x{config.grid} cloth, timestep {config.timestep * 1e3:.0f} ms, "
-          f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms")
+    print(
+        f"world: {config.grid}x{config.grid} cloth, timestep {config.timestep * 1e3:.0f} ms, "
+        f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms"
+    )
     for task in ("easy", "hard"):
         print(f"build task {task:4s} (seed 0, uncached): {timed(lambda: build_task(world, task, 0)):.2f} s")
 
@@ -60,34 +70,61 @@ def main() -> None:
         mujoco.mj_step(world.model, world.data)
         steps.append(time.perf_counter() - start)
     step_ms = statistics.median(steps) * 1e3
-    print(f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}")
+    print(
+        f"physics step (cloth at rest):     median {step_ms:6.2f} ms  -> sim/wall {config.timestep * 1e3 / step_ms:.2f}"
+    )
 
     camera.read()
     renders = []
     for _ in range(30):  # the camera re-renders only after a change, so advance one step first
         world.simulate(config.timestep)
         renders.append(timed(camera.read))
-    print(f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 30 ms")
+    print(
+        f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  target <= 15 ms"
+    )
 
+    start_state = world.get_state()
     walls, sims = [], []
-    for seed in range(args.actions):
-        build_task(world, "easy", seed)
+    trial_start = time.perf_counter()
+    for step in range(args.actions):
         frame = camera.read()
         result = analyze(frame.image)
-        start, end = pixels_to_plane(frame.intrinsics, frame.base_T_cam,
-                                     np.array([result.operation_point, result.stretch_end]), config.table.cloth_top_z)
+        start, end = pixels_to_plane(
+            frame.intrinsics,
+            frame.base_T_cam,
+            np.array([result.operation_point, result.stretch_end]),
+            config.table.cloth_top_z,
+        )
         delta = (end - start)[:2]
         try:
-            report = robot.push(Push.of((start[0], start[1], config.table.finger_center_z),
-                                        delta / np.linalg.norm(delta), float(np.linalg.norm(delta))))
+            requested = Push.of(
+                (start[0], start[1], config.table.finger_center_z),
+                delta / np.linalg.norm(delta),
+                float(np.linalg.norm(delta)),
+            )
+            report = robot.push(longest_allowed_push(robot.check_push, requested))  # as the engine does
         except TargetRefused as refusal:
-            print(f"  seed {seed}: refused ({refusal})")
+            print(f"  step {step}: refused ({refusal})")
             continue
         walls.append(report.duration_s)
         sims.append(report.sim_time_s or 0.0)
+    trial_s = time.perf_counter() - trial_start
     wall, sim = statistics.median(walls), statistics.median(sims)
-    print(f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
-          f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall")
+    print(
+        f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
+        f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall"
+    )
+    print(
+        f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  target <= 20 s"
+    )
+
+    world.set_state(start_state)
+    oracle = MeshOracle(config)
+    plans = [timed(lambda: oracle.plan(world)) for _ in range(2)]
+    plan_s = statistics.median(plans)
+    print(
+        f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {plan_s:6.2f} s wall per step"
+    )
     camera.close()
 
 
