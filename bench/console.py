@@ -36,7 +36,7 @@ import numpy as np
 from playwright.sync_api import sync_playwright
 
 from app.console import Console
-from app.engine import StopRule, TrialConfig, TrialEngine
+from app.engine import StopRule, TrialConfig, TrialEngine, TrialState
 from robot.folder_camera import FolderCamera, FolderCameraConfig
 from robot.live import LiveCamera
 from robot.protocols import Push, TargetRefused
@@ -52,7 +52,7 @@ def open_pages(browser, console: Console, count: int):
     for _ in range(count):
         before = set(console.pages.pages)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
-        counter = {"frames": 0}
+        counter: dict[str, int] = {"frames": 0}
 
         def on_socket(socket, counter=counter):
             socket.on(
@@ -64,9 +64,13 @@ def open_pages(browser, console: Console, count: int):
 
         page.on("websocket", on_socket)
         page.goto(f"http://127.0.0.1:{console.server.get_port()}")
-        new = wait_for(lambda before=before: sorted(set(console.pages.pages) - before), what="client")
+
+        def new_pages(before: set[int] = before) -> list[int]:
+            return sorted(set(console.pages.pages) - before)
+
+        new = wait_for(new_pages, what="client")
         page.locator("canvas").first.wait_for()
-        pages.append((page, console.pages.pages[new[0]].client))
+        pages.append((page, console.pages.pages[new[0]].client))  # type: ignore[index]
         counters.append(counter)
     return pages, counters
 
@@ -99,6 +103,7 @@ def keep_pushing(backend, moving: threading.Event) -> None:
 def record_frames(folder: Path, count: int) -> None:
     """Frames of the simulated cloth while a push runs: every one differs from the last."""
     backend = open_sim_rig()
+    assert backend.tasks is not None
     backend.tasks.load("easy", 0)
     moving = threading.Event()
     moving.set()
@@ -133,20 +138,22 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
             timeout=60,
             what="a proposal",
         )
-        if engine.trial.stop_reason:
+        trial = engine.trial
+        assert trial is not None
+        if trial.stop_reason:
             break
-        steps = engine.trial.steps
+        steps = trial.steps
         box = page.get_by_role("button", name="Execute").bounding_box()
         # A plain mouse click, as a person's: Playwright's locator click first waits ~0.4 s for the
         # button to be "stable" while software WebGL redraws the page.
         clicked = time.perf_counter()
         page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
         to_moving.append(until_visible(page, "moving ") - clicked)
-        recorded = wait_for(
-            lambda steps=steps: time.perf_counter() if engine.trial.steps > steps else None,
-            timeout=60,
-            what="the step recorded",
-        )
+
+        def recorded_at(trial: TrialState = trial, steps: int = steps) -> float | None:
+            return time.perf_counter() if trial.steps > steps else None
+
+        recorded = float(wait_for(recorded_at, timeout=60, what="the step recorded"))  # type: ignore[arg-type]
         to_status.append(until_visible(page, f"Step {steps + 1} of") - recorded)
     return to_moving, to_status
 
@@ -178,6 +185,7 @@ def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_wo
             page, client = pages[0]
             page.get_by_role("button", name="Take control").click()
             wait_for(lambda: console.control.holds(client.client_id), what="control")
+            assert engine.last is not None and engine.last.result is not None
             point = engine.last.result.operation_point
             x, y = pixel_to_page(page, client, point, console.layout)
             for _ in range(clicks):
@@ -186,7 +194,7 @@ def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_wo
                 seen = len(console.clicks.log)
                 clicked = time.perf_counter()
                 page.mouse.click(x, y)
-                wait_for(lambda seen=seen: len(console.clicks.log) > seen, what="click callback")
+                wait_for(lambda seen=seen: len(console.clicks.log) > seen, what="click callback")  # type: ignore[misc]
                 latencies.append(console.clicks.log[-1][0] - clicked)
                 page.wait_for_timeout(120)
             if pushes:
