@@ -27,9 +27,9 @@ def console(tmp_path_factory):
     backend.camera = LiveCamera(backend.camera)
     sessions = tmp_path_factory.mktemp("sessions")
     engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=2)), sessions)
-    backend.tasks.load("easy", 1)
+    backend.tasks.load("easy", 0)  # the state most tests build: cached once per run
     engine.observe()
-    console = Console(backend, engine, "127.0.0.1", 0, "easy", 1, actor="human")
+    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="human")
     yield console
     console.stop()
     engine.close()
@@ -200,19 +200,18 @@ def test_an_observer_cannot_change_settings_or_move_the_robot_and_sees_why(brows
 def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(browser, console):
     controller, client = open_page(browser, console)
     take_control(controller, console, client)
-    console.state.settings.stretch_px = 300.0  # a long drag: the e-stop lands while it runs
+    console.state.settings.stretch_px = 250.0  # a long drag: the e-stop lands while it runs
     start_trial(controller, console)
     observer, _ = open_page(browser, console)
     result = console.engine.last.result
-    click_pixel(controller, console, client, result.operation_point)
+    start = np.array(result.operation_point)
+    inward = (np.array(result.com) - start) / np.linalg.norm(np.array(result.com) - start)
+    click_pixel(controller, console, client, tuple(start))
     wait_for(lambda: console.state.pending, what="first click")
     controller.wait_for_timeout(200)
     click_pixel(
-        controller,
-        console,
-        client,
-        tuple(np.add(result.operation_point, np.array(result.stretch_direction) * 60)),
-    )
+        controller, console, client, tuple(start + inward * 60)
+    )  # across the cloth: stays on the table
     wait_for(lambda: console.state.planned, what="the plan")
     controller.get_by_role("button", name="Execute").click()
     wait_for(lambda: console.state.moving_since is not None, what="the push under way")

@@ -178,7 +178,7 @@ def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
 
     with open_sim_rig() as rig:
         engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=1)), tmp_path)
-        pair = TrialPair(engine, "easy", 3, ("human", "mword"))
+        pair = TrialPair(engine, "easy", 0, ("human", "mword"))
         pair.next_arm()
         first = engine.trial.folder
         pair.next_arm()

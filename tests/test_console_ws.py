@@ -26,9 +26,9 @@ def console(tmp_path_factory):
     engine = TrialEngine(
         backend, TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions")
     )
-    backend.tasks.load("easy", 2)
+    backend.tasks.load("easy", 0)  # the state most tests build: cached once per run
     engine.observe()
-    console = Console(backend, engine, "127.0.0.1", 0, "easy", 2, actor="mword")
+    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="mword")
     yield console
     console.stop()
     engine.close()
@@ -109,8 +109,8 @@ def test_a_non_finite_click_is_logged_and_the_sender_told(console, caplog):
     wait_for(lambda: "seed must be" in console.messages.get(page.client.client_id, ""), what="the refusal")
     client.set_value(page.panel.inputs["task"], 5)  # viser casts it to "5"
     wait_for(lambda: "task must be" in console.messages.get(page.client.client_id, ""), what="the refusal")
-    assert console.state.settings.seed == 2 and console.state.settings.task == "easy"
-    assert page.panel.inputs["seed"].value == 2 and page.panel.inputs["task"].value == "easy"  # reverted
+    assert console.state.settings.seed == 0 and console.state.settings.task == "easy"
+    assert page.panel.inputs["seed"].value == 0 and page.panel.inputs["task"].value == "easy"  # reverted
     console.control.lose(page.client.client_id, "test over")
     client.close()
 
