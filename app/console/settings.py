@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from ..trials import TASKS
+from ..evaluation.trials import TASKS
 from .control import BadMessage
 
 
