@@ -1,5 +1,5 @@
 """Side-by-side trials: two arms (say human, then mWORD) on one task and seed, each starting from
-the identical initial state, then compared.
+the identical initial state, then compared. Both sessions carry the pair's id and their arm number.
 
 In sim the identical state is the cached task state restored for each arm; on hardware the
 operator re-creates the cloth between arms, and the flat reference captured once serves both.
@@ -7,6 +7,7 @@ operator re-creates the cloth between arms, and the flat reference captured once
 
 from __future__ import annotations
 
+import secrets
 from dataclasses import dataclass, field
 
 from .actions import ActionError
@@ -34,14 +35,21 @@ class TrialPair:
     actors: tuple[str, str]
     arms: list[ArmResult] = field(default_factory=list)
     running: int | None = None
+    pair_id: str = field(default_factory=lambda: secrets.token_hex(4))  # in both sessions' headers
 
     def _collect(self) -> None:
         trial = self.engine.trial
         if self.running is None or trial is None:
             return
-        self.arms.append(ArmResult(
-            actor=self.actors[self.running], session=str(trial.folder), coverages=list(trial.coverages),
-            relative=[self.engine.relative(c) or 0.0 for c in trial.coverages], stop_reason=trial.stop_reason))
+        self.arms.append(
+            ArmResult(
+                actor=self.actors[self.running],
+                session=str(trial.folder),
+                coverages=list(trial.coverages),
+                relative=[self.engine.relative(c) or 0.0 for c in trial.coverages],
+                stop_reason=trial.stop_reason,
+            )
+        )
         self.running = None
 
     def next_arm(self) -> str | None:
@@ -50,7 +58,9 @@ class TrialPair:
         index = len(self.arms)
         if index >= len(self.actors):
             return None
-        self.engine.start_trial(self.actors[index], self.task, self.seed)
+        self.engine.start_trial(
+            self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1
+        )
         self.running = index
         return self.actors[index]
 
@@ -63,6 +73,9 @@ class TrialPair:
             raise ActionError("no arm has finished yet")
         rows = ["| arm | actor | steps | initial | final | rC |", "|---|---|---|---|---|---|"]
         for number, arm in enumerate(self.arms, start=1):
-            rows.append(f"| {number} | {arm.actor} | {arm.steps} | {arm.coverages[0]:.4f} | {arm.coverages[-1]:.4f} | "
-                        f"{arm.relative[-1]:.3f} |")
+            rows.append(
+                f"| {number} | {arm.actor} | {arm.steps} | {arm.coverages[0]:.4f} | "
+                f"{arm.coverages[-1]:.4f} | "
+                f"{arm.relative[-1]:.3f} |"
+            )
         return "\n".join(rows)
