@@ -23,7 +23,9 @@ def _mword_config(args: argparse.Namespace) -> MwordConfig:
     if (args.hsv_lo is None) != (args.hsv_hi is None):
         raise PerceptionError("give both --hsv-lo and --hsv-hi, or neither for automatic segmentation")
     hsv = None if args.hsv_lo is None else HsvBounds(parse_hsv(args.hsv_lo), parse_hsv(args.hsv_hi))
-    return MwordConfig(hsv=hsv, grid=(args.grid, args.grid), gabor=GaborConfig(orientations=args.orientations))
+    return MwordConfig(
+        hsv=hsv, grid=(args.grid, args.grid), gabor=GaborConfig(orientations=args.orientations)
+    )
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -41,10 +43,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_trial(args: argparse.Namespace) -> int:
     from .evaluation.trials import TrialSpec, run_trial
 
-    spec = TrialSpec(args.policy, args.task, args.seed, args.max_steps, Path(args.out) if args.out else None,
-                     Path(args.sessions))
-    summary = run_trial(spec, on_step=lambda r: print(
-        f"step {r.step}: coverage {r.coverage:.4f} rC {r.relative_coverage:.3f}", file=sys.stderr))
+    spec = TrialSpec(
+        args.policy,
+        args.task,
+        args.seed,
+        args.max_steps,
+        Path(args.out) if args.out else None,
+        Path(args.sessions),
+    )
+    summary = run_trial(
+        spec,
+        on_step=lambda r: print(
+            f"step {r.step}: coverage {r.coverage:.4f} rC {r.relative_coverage:.3f}", file=sys.stderr
+        ),
+    )
     print(json.dumps(summary))
     return 0
 
@@ -93,8 +105,11 @@ def _announce(what: str, host: str, port: int, token: str | None, detail: str = 
     from .console import page_url
 
     if token is not None:
-        print(f"WARNING: serving on {host}, not loopback: anyone on that network who has this URL can "
-              "drive the robot. Share it only with the operators.", file=sys.stderr)
+        print(
+            f"WARNING: serving on {host}, not loopback: anyone on that network who has this URL can "
+            "drive the robot. Share it only with the operators.",
+            file=sys.stderr,
+        )
     print(f"{what} on {page_url(host, port, token)}{detail}; Ctrl-C to stop", file=sys.stderr, flush=True)
 
 
@@ -107,8 +122,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .evaluation.progress import ProgressBar
     from .evaluation.runners import LocalRunner, RayRunner
 
-    plan = BenchPlan.parse(args.policies, args.tasks, args.seeds, Path(args.out), args.max_steps,
-                           args.baseline, Path(args.sessions))
+    plan = BenchPlan.parse(
+        args.policies,
+        args.tasks,
+        args.seeds,
+        Path(args.out),
+        args.max_steps,
+        args.baseline,
+        Path(args.sessions),
+    )
     workers = default_workers(args.workers)
     # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
     # worker processes are stopped, instead of orphans finishing trials into a folder nobody reads.
@@ -121,17 +143,31 @@ def cmd_bench(args: argparse.Namespace) -> int:
     run = run_bench(plan, runner, ProgressBar())
     report, out = run.report, plan.out
     print((out / "results.md").read_text(encoding="utf-8"), end="")
-    print(json.dumps({"results": str(out / "results.csv"), "table": str(out / "results.md"),
-                      "plot": str(out / "coverage.png"), "trials": len(report.results),
-                      "failed": len(report.failed), "skipped": len(report.skipped),
-                      "not_run": report.pending}))
+    print(
+        json.dumps(
+            {
+                "results": str(out / "results.csv"),
+                "table": str(out / "results.md"),
+                "plot": str(out / "coverage.png"),
+                "trials": len(report.results),
+                "failed": len(report.failed),
+                "skipped": len(report.skipped),
+                "not_run": report.pending,
+            }
+        )
+    )
     if run.interrupted:
-        print(f"mword bench: interrupted; {report.pending} trial(s) not run — rerun with --out {out} to "
-              "finish", file=sys.stderr)
+        print(
+            f"mword bench: interrupted; {report.pending} trial(s) not run — rerun with --out {out} to finish",
+            file=sys.stderr,
+        )
         return 130
     if report.failed:
-        print(f"mword bench: {len(report.failed)} trial(s) failed (listed in results.md); rerun with --out "
-              f"{out} to retry them", file=sys.stderr)
+        print(
+            f"mword bench: {len(report.failed)} trial(s) failed (listed in results.md); rerun with --out "
+            f"{out} to retry them",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -188,8 +224,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def _add_host_arguments(p: argparse.ArgumentParser, port: int) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback only)")
     p.add_argument("--port", type=int, default=port, help=f"port (default {port}); a busy port is an error")
-    p.add_argument("--allow-remote", action="store_true",
-                   help="allow a non-loopback --host: anyone on that network with the printed URL can act")
+    p.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="allow a non-loopback --host: anyone on that network with the printed URL can act",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,7 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("analyze", help="run mWORD on one image and print the result as JSON")
     p.add_argument("image", help="top-down cloth image (PNG, JPEG, ...)")
-    p.add_argument("--overlay", metavar="OUT.png", help="also write the image with arrows, heatmap and action")
+    p.add_argument(
+        "--overlay", metavar="OUT.png", help="also write the image with arrows, heatmap and action"
+    )
     p.add_argument("--hsv-lo", metavar="H,S,V", help="lower HSV bound (OpenCV ranges: H 0-179)")
     p.add_argument("--hsv-hi", metavar="H,S,V", help="upper HSV bound")
     p.add_argument("--grid", type=int, default=12, metavar="N", help="N×N blocks (default 12)")
@@ -219,14 +260,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("serve", help="start the browser console (simulated world when no hardware)")
     p.add_argument("--backend", default="sim", choices=["sim", "franka"])
-    p.add_argument("--camera", default="sim", metavar="sim|realsense|PATH",
-                   help="camera, or a folder/recording to play")
-    p.add_argument("--robot-host", default=None, metavar="HOST",
-                   help="Franka FCI hostname (with --backend franka)")
-    p.add_argument("--robot-config", default=None, metavar="FILE",
-                   help="Franka config JSON (workspace, speeds, ...)")
-    p.add_argument("--calibration", default=None, metavar="FILE",
-                   help="hand-eye calibration from mword calibrate")
+    p.add_argument(
+        "--camera", default="sim", metavar="sim|realsense|PATH", help="camera, or a folder/recording to play"
+    )
+    p.add_argument(
+        "--robot-host", default=None, metavar="HOST", help="Franka FCI hostname (with --backend franka)"
+    )
+    p.add_argument(
+        "--robot-config", default=None, metavar="FILE", help="Franka config JSON (workspace, speeds, ...)"
+    )
+    p.add_argument(
+        "--calibration", default=None, metavar="FILE", help="hand-eye calibration from mword calibrate"
+    )
     _add_host_arguments(p, 8080)
     p.add_argument("--task", default="easy", choices=list(TASKS))
     p.add_argument("--seed", type=int, default=0)
@@ -235,37 +280,54 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
     names = ",".join(name for name in available_policies() if name != "human")
-    p.add_argument("--policies", default="mword,random",
-                   help=f"comma-separated of {names} (default mword,random)")
+    p.add_argument(
+        "--policies", default="mword,random", help=f"comma-separated of {names} (default mword,random)"
+    )
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
     p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
     p.add_argument("--max-steps", type=int, default=8, help="step budget per trial (default 8)")
     p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
-    p.add_argument("--workers", type=int, default=None, help="parallel trials (default: cores; with --ray "
-                   "ADDRESS the cluster decides)")
-    p.add_argument("--ray", nargs="?", const=None, default=False, metavar="ADDRESS",
-                   help="run the trials as Ray tasks: a local Ray instance, or the cluster at ADDRESS")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel trials (default: cores; with --ray ADDRESS the cluster decides)",
+    )
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const=None,
+        default=False,
+        metavar="ADDRESS",
+        help="run the trials as Ray tasks: a local Ray instance, or the cluster at ADDRESS",
+    )
     p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")
     p.set_defaults(handler=cmd_bench)
 
-    p = commands.add_parser("replay",
-                            help="scrub through saved sessions side by side, or export them to HTML")
+    p = commands.add_parser(
+        "replay", help="scrub through saved sessions side by side, or export them to HTML"
+    )
     p.add_argument("sessions", nargs="+", metavar="SESSION", help="session folder(s)")
-    p.add_argument("--export", metavar="OUT.html",
-                   help="write one self-contained HTML file instead of serving")
+    p.add_argument(
+        "--export", metavar="OUT.html", help="write one self-contained HTML file instead of serving"
+    )
     _add_host_arguments(p, 8081)
     p.set_defaults(handler=cmd_replay)
 
     from robot.calibration import METHODS
 
     p = commands.add_parser("calibrate", help="eye-in-hand hand-eye calibration with a chessboard")
-    p.add_argument("--from", dest="from_dir", metavar="DIR", help="saved views: images + poses.json (no robot needed)")
+    p.add_argument(
+        "--from", dest="from_dir", metavar="DIR", help="saved views: images + poses.json (no robot needed)"
+    )
     p.add_argument("--robot-host", default=None, metavar="HOST", help="capture with the Franka at HOST")
     p.add_argument("--robot-config", default=None, metavar="FILE")
     p.add_argument("--views", type=int, default=12, help="poses to capture (default 12)")
     p.add_argument("--tilt", type=float, default=20.0, help="tilt between views in degrees (default 20)")
-    p.add_argument("--save-views", default="out/calibration-views", metavar="DIR", help="where captured views go")
+    p.add_argument(
+        "--save-views", default="out/calibration-views", metavar="DIR", help="where captured views go"
+    )
     p.add_argument("--board", default="9x6", help="inner corners COLUMNSxROWS (default 9x6)")
     p.add_argument("--square", type=float, default=0.025, help="square size in metres (default 0.025)")
     p.add_argument("--method", default="park", choices=sorted(METHODS))

@@ -36,13 +36,13 @@ import numpy as np
 from playwright.sync_api import sync_playwright
 
 from app.console import Console
+from app.console.headless import CHROMIUM, FLAGS, pixel_to_page, wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine, TrialState
 from robot.folder_camera import FolderCamera, FolderCameraConfig
 from robot.live import LiveCamera
 from robot.protocols import Push, TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
-from tests.browser import CHROMIUM, FLAGS, pixel_to_page, wait_for
 
 IMAGE_MESSAGE_BYTES = 5_000  # a 720² JPEG is 20–60 kB; GUI and state messages are far smaller
 

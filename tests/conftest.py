@@ -24,7 +24,7 @@ def browser():
     """One real headless Chromium (Debian's) for the browser tests, driven by Playwright."""
     from playwright.sync_api import sync_playwright
 
-    from .browser import CHROMIUM, FLAGS
+    from app.console.headless import CHROMIUM, FLAGS
 
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)

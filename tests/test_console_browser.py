@@ -10,12 +10,11 @@ import pytest
 from playwright.sync_api import expect
 
 from app.console import Console
+from app.console.headless import pixel_to_page, wait_for
 from app.console.view import is_flat
 from app.engine import StopRule, TrialConfig, TrialEngine
 from robot.live import LiveCamera
 from robot.sim.rig import open_sim_rig
-
-from .browser import pixel_to_page, wait_for
 
 IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
 START = "Start trial (reset / crumple)"

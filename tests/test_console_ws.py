@@ -11,12 +11,13 @@ import websockets
 
 from app.console import Console
 from app.console.gate import HEARTBEAT_S, start_server
+from app.console.headless import wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine
 from perception.errors import ConfigError
 from robot.live import LiveCamera
 from robot.sim.rig import open_sim_rig
 
-from .browser import CAMERA_MESSAGE, RawClient, wait_for
+from .browser import CAMERA_MESSAGE, RawClient
 
 
 @pytest.fixture(scope="module")
