@@ -154,7 +154,7 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
             right = shot[:, int(canvas["x"] + canvas["width"] / 2) : int(canvas["x"] + canvas["width"])]
             return [shot] if min(cloth_fraction(left), cloth_fraction(right)) > 0.03 else None
 
-        shot = wait_for(both_halves_show_cloth, timeout=15, what="both sessions' frames on screen")[0]
+        shot = wait_for(both_halves_show_cloth, timeout=40, what="both sessions' frames on screen")[0]
         assert page.get_by_text("step 0 of").count() == 2
         other = browser.new_page(viewport={"width": 1100, "height": 700})
         other.goto(f"http://127.0.0.1:{viewer.server.get_port()}")

@@ -91,18 +91,26 @@ class Console:
 
     # --- messages ---------------------------------------------------------------------------
     def notify(
-        self, client: viser.ClientHandle | None, title: str, body: str, color: Colour = "blue"
+        self,
+        client: viser.ClientHandle | None,
+        title: str,
+        body: str,
+        color: Colour = "blue",
+        sticky: bool = False,
     ) -> None:
-        """To the page that caused it (its status line too)."""
+        """To the page that caused it (its status line too); a sticky one stays until it is closed."""
         if client is None:
             return
-        client.add_notification(title, body, auto_close_seconds=6.0, color=color)
+        client.add_notification(
+            title, body, auto_close_seconds=None if sticky else 6.0, with_close_button=True, color=color
+        )
         self.messages[client.client_id] = f"{title}: {body}"
 
     def broadcast(self, title: str, body: str, color: Colour = "blue") -> None:
-        """To every page: events every operator must know."""
+        """To every page: events every operator must know; an alarm (red: e-stop, fault) stays on
+        screen until closed, so an operator who looked away still sees it."""
         for client in self.server.get_clients().values():
-            self.notify(client, title, body, color)
+            self.notify(client, title, body, color, sticky=color == "red")
 
     def report_all(self, message: str) -> None:
         """A line on every page's status (what the robot did); a trial's stop is told once, to all."""
