@@ -1,6 +1,36 @@
-"""A raw websocket client speaking viser's protocol, for the console's gate and message tests."""
+"""Helpers for the console tests: a console on the simulated world, and a raw websocket client
+speaking viser's protocol for the gate and message tests."""
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from app.console import Console
+from app.engine import StopRule, TrialConfig, TrialEngine
+from robot.live import LiveCamera
+from robot.sim.rig import open_sim_rig
+
+
+@contextmanager
+def sim_console(sessions: Path, actor: str, max_steps: int) -> Iterator[Console]:
+    """A console on the simulated world, on a free port, with easy seed 0 loaded (the state most
+    tests build, so it is cached once per run)."""
+    rig = open_sim_rig()
+    rig.camera = LiveCamera(rig.camera)
+    engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=max_steps)), sessions)
+    assert rig.tasks is not None
+    rig.tasks.load("easy", 0)
+    engine.observe()
+    console = Console(rig, engine, "127.0.0.1", 0, "easy", 0, actor=actor)
+    try:
+        yield console
+    finally:
+        console.stop()
+        engine.close()
+        rig.close()
+
 
 CAMERA_MESSAGE = {
     "type": "ViewerCameraMessage",

@@ -9,12 +9,10 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from app.console import Console
 from app.console.headless import pixel_to_page, wait_for
 from app.console.view import is_flat
-from app.engine import StopRule, TrialConfig, TrialEngine
-from robot.live import LiveCamera
-from robot.sim.rig import open_sim_rig
+
+from .browser import sim_console
 
 IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
 START = "Start trial (reset / crumple)"
@@ -22,17 +20,8 @@ START = "Start trial (reset / crumple)"
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    backend = open_sim_rig()
-    backend.camera = LiveCamera(backend.camera)
-    sessions = tmp_path_factory.mktemp("sessions")
-    engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=2)), sessions)
-    backend.tasks.load("easy", 0)  # the state most tests build: cached once per run
-    engine.observe()
-    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="human")
-    yield console
-    console.stop()
-    engine.close()
-    backend.close()
+    with sim_console(tmp_path_factory.mktemp("sessions"), actor="human", max_steps=2) as console:
+        yield console
 
 
 @pytest.fixture(autouse=True)

@@ -9,31 +9,17 @@ import time
 import pytest
 import websockets
 
-from app.console import Console
 from app.console.gate import HEARTBEAT_S, start_server
 from app.console.headless import wait_for
-from app.engine import StopRule, TrialConfig, TrialEngine
 from perception.errors import ConfigError
-from robot.live import LiveCamera
-from robot.sim.rig import open_sim_rig
 
-from .browser import CAMERA_MESSAGE, RawClient
+from .browser import CAMERA_MESSAGE, RawClient, sim_console
 
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    backend = open_sim_rig()
-    backend.camera = LiveCamera(backend.camera)
-    engine = TrialEngine(
-        backend, TrialConfig(stop=StopRule(max_steps=20)), tmp_path_factory.mktemp("sessions")
-    )
-    backend.tasks.load("easy", 0)  # the state most tests build: cached once per run
-    engine.observe()
-    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="mword")
-    yield console
-    console.stop()
-    engine.close()
-    backend.close()
+    with sim_console(tmp_path_factory.mktemp("sessions"), actor="mword", max_steps=20) as console:
+        yield console
 
 
 def connect(console, **kwargs):

@@ -75,7 +75,6 @@ class Console:
         self._stop_told: object = None  # the trial whose stop was last broadcast
         self.clicks = HumanClicks(self)
         self.fps = fps
-        self.frames_sent = 0
         self.pages = Pages(self)  # before the server: a page may connect as soon as it listens
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
@@ -241,7 +240,7 @@ class Console:
                 continue
             if frame is not None:
                 try:
-                    self.frames_sent += self.pages.send_frame(frame.image)
+                    self.pages.send_frame(frame.image)
                 except Exception:  # one bad frame must not end the live view
                     log.exception("could not draw a frame")
             time.sleep(max(0.0, 1.0 / self.fps - (time.monotonic() - began)))

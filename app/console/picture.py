@@ -52,16 +52,17 @@ def draw_second_click(image: np.ndarray, point: tuple[float, float]) -> None:
 class Picture:
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        # The observation itself (held, so compared by identity it cannot be confused with a later
+        # object at the same address), the layers, the drawn layer and its mask.
+        self._cache: tuple[Any, OverlayLayers, np.ndarray, np.ndarray] | None = None
 
     def _mword_layer(self, observation: Any, layers: OverlayLayers) -> tuple[np.ndarray, np.ndarray]:
-        key = (id(observation), layers)
         with self._lock:
-            if self._cache is None or self._cache[0] != key:
+            if self._cache is None or self._cache[0] is not observation or self._cache[1] != layers:
                 base = observation.frame.image
                 drawn = draw_overlay(base, observation.result, layers)
-                self._cache = (key, drawn, np.any(drawn != base, axis=2).astype(np.uint8))
-            return self._cache[1], self._cache[2]
+                self._cache = (observation, layers, drawn, np.any(drawn != base, axis=2).astype(np.uint8))
+            return self._cache[2], self._cache[3]
 
     def compose(self, image: np.ndarray, marks: Marks, flags: dict[str, bool]) -> np.ndarray:
         out = image.copy()
