@@ -22,7 +22,9 @@ FLAGS = [
 ]
 
 
-def wait_for(condition: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> object:
+def wait_for(condition: Callable[[], object], timeout: float = 45.0, what: str = "condition") -> object:
+    """Poll until `condition` is truthy. The default is generous: Chromium renders with software
+    WebGL here, and on 2 cores shared with a simulation a first frame can take tens of seconds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = condition()
