@@ -19,9 +19,11 @@ def sim_cache(tmp_path_factory):
     return path
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """One real headless Chromium (Debian's) for the browser tests, driven by Playwright."""
+    """A real headless Chromium (Debian's) per test module, driven by Playwright. Per module, not
+    per run: pages a module leaves open keep rendering (software WebGL) and retrying their closed
+    server, and starved the next module's first frames."""
     from playwright.sync_api import sync_playwright
 
     from app.console.headless import CHROMIUM, FLAGS
