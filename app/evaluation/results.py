@@ -61,7 +61,7 @@ def derived_stop_reason(session: Session) -> str | None:
 
 
 def is_complete(session: Session) -> bool:
-    return "outcome" in session.header or derived_stop_reason(session) is not None
+    return session.outcome is not None or derived_stop_reason(session) is not None
 
 
 def read_result(
@@ -92,8 +92,8 @@ def session_result(
     header = session.header
     if header.get("task") is None or header.get("seed") is None:
         raise SessionError(f"{folder}: no task and seed recorded, so it pairs with no bench trial")
-    outcome = header.get("outcome")
-    stop_reason = outcome.get("stop_reason") if isinstance(outcome, dict) else derived_stop_reason(session)
+    outcome = session.outcome
+    stop_reason = outcome.get("stop_reason") if outcome is not None else derived_stop_reason(session)
     if stop_reason is None:
         if require_complete:
             raise SessionError(f"{folder}: the trial did not finish (no outcome, stop rule not met)")
