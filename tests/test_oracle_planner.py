@@ -42,5 +42,8 @@ def test_the_oracle_only_proposes_allowed_pushes():
     world = SimWorld()
     load_task(world, "easy", SEED)
     oracle = MeshOracle(world.config, candidates=4)
-    start, end = oracle.plan(world, allowed=lambda s, e: e[0] < world.config.cloth_center[0])
-    assert end[0] < world.config.cloth_center[0]
+    proposals = oracle.proposals(world.cloth_vertices())
+    refused = {tuple(np.round(e, 9)) for _, e in proposals[::2]}  # every other candidate refused
+    start, end = oracle.plan(world, allowed=lambda s, e: tuple(np.round(e, 9)) not in refused)
+    assert tuple(np.round(end, 9)) not in refused
+    assert any(np.allclose(end, e) for _, e in proposals[1::2])

@@ -102,18 +102,20 @@ def test_the_flat_reference_covers_the_whole_cloth(sim):
     assert coverage(camera) == pytest.approx(expected, rel=0.03)
 
 
-def test_good_drags_raise_coverage_and_inward_drags_lower_it(sim, easy_state):
+def test_mwords_drag_raises_coverage_and_an_inward_drag_buckles_flat_cloth(sim, easy_state):
+    """Pushing is not free ironing: the same drag that flattens a wrinkle makes one when it runs
+    toward the middle of a flat cloth (the cloth under the finger goes with it, the cloth ahead
+    buckles and stays buckled)."""
     world, camera, robot = sim
     world.set_state(easy_state)
-    state = world.get_state()
     point, direction, distance, before = mword_push(world, camera)
     robot.push(Push.of(point, direction, distance))
-    after_good = coverage(camera)
-    world.set_state(state)
-    robot.push(Push.of(point, -direction, distance))
-    after_bad = coverage(camera)
-    assert after_good > before + 0.003
-    assert after_bad < before
+    assert coverage(camera) > before + 0.003
+    world.reset_flat()
+    flat = coverage(camera)
+    robot.push(Push.of((0.40, 0.0, world.config.table.finger_center_z), (1.0, 0.0), 0.088))
+    assert coverage(camera) < flat - 0.02
+    assert world.cloth_vertices()[:, 2].max() > 0.012
 
 
 def test_creases_persist_instead_of_springing_flat(sim, easy_state):
@@ -227,8 +229,8 @@ def test_the_hard_task_has_a_corner_folded_over_the_cloth(sim, easy_state):
     corners = vertices[list(world.config.corner_vertices), :2]
     middle = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
     assert np.min(np.linalg.norm(corners - middle, axis=1)) < 0.12, "no corner lies over the cloth"
-    world.set_state(easy_state)
-    assert hard < coverage(camera) - 0.02
+    world.reset_flat()
+    assert hard < 0.92 * coverage(camera), "a corner folded over hides about 1/8 of the cloth"
 
 
 def test_missing_gl_names_the_debian_packages():

@@ -6,6 +6,10 @@ pierced triangles), the discrete integrator (implicit ones are refused for flex 
 ball finger on three slide joints with position actuators and a capped z force (a mocap ball
 cannot drag cloth), contact bits that let the ball touch the cloth, and one explicit low-friction
 ball–table pair so the finger rests on the table (never sinks into it) and slides off the cloth.
+Table and ball carry `priority`, so a cloth–table contact uses the table's friction and a
+cloth–ball contact the ball's (MuJoCo otherwise takes the larger of the two), while cloth on cloth
+keeps the cloth's; all three share the stiff cloth contact, so the pressed cloth stays on the
+table instead of in it, and the finger grips the top layer harder than the table holds it.
 The world frame is the Panda's base frame: the table top is z = 0 and the cloth lies centred in
 front of the robot.
 """
@@ -29,14 +33,21 @@ class SimConfig:
     vertex_radius: float = 0.003
     young: float = 8.7e5
     bending_yield: float = 0.001
-    friction: float = 0.8
+    friction: float = 0.8  # cloth on cloth (cotton on cotton, 0.6–0.8)
+    # Cloth on the table. Bare wood would be ~0.5, but MuJoCo's soft friction creeps: at 0.5 a crumpled
+    # cloth relaxed by 0.010 rC in 5 s (the issue allows 0.005); 0.8 is a cotton or felt table cover.
+    table_friction: float = 0.8
     selfcollide: str = "auto"
-    contact_solref: str = "-4000 -4000"
+    # Direct (negative) contact stiffness and damping for every cloth contact. The 80 mg vertices make
+    # MuJoCo's usual solref soft: at -4000 -4000 a 1 N press squeezed the cloth 4.6 mm into the table and
+    # the ball sat on the table through it; -4e5 carries a 3 N press with the cloth above the table.
+    contact_solref: str = "-400000 -12000"
+    contact_solimp: str = "0.95 0.99 0.0001"
     finger_radius: float = 0.02
-    finger_friction: float = 1.0
+    finger_friction: float = 1.2  # a rubber-tipped finger on cotton
     finger_table_friction: float = 0.1
     finger_mass: float = 0.5  # kg; soft contacts sink by ~F·(2·timestep)²/m: 0.1 kg sank 2.5 mm at 1 N
-    press_force: float = 1.0
+    press_force: float = 3.0  # N: the Franka's default press (stiffness_z 300 N/m × press_depth 10 mm)
     # The finger-centre box (base frame, m) pushes must stay in. Along y it leaves 25 cm beside the
     # cloth; along x the Panda's tool-down reach at table height (x 0.30–0.75 m at y = 0, checked
     # separately by PandaReach) is the tighter limit, so the box does not pretend otherwise.
@@ -148,7 +159,8 @@ def build_xml(config: SimConfig) -> str:
     <light name="sun" directional="true" pos="{cx} {cy} 1" dir="0.45 0.35 -1" castshadow="false"
            diffuse="0.65 0.65 0.65" specular="0 0 0"/>
     <geom name="table" type="plane" pos="{cx} {cy} 0" size="0.6 0.5 0.01" material="table"
-          contype="1" conaffinity="1" friction="{config.friction}"/>
+          contype="1" conaffinity="1" friction="{config.table_friction}" priority="1"
+          solref="{config.contact_solref}" solimp="{config.contact_solimp}"/>
     <camera name="top" pos="{cx} {cy} {config.camera_height}" fovy="{config.camera_fovy}"/>
     <body name="finger" gravcomp="1">
       <joint name="finger_x" type="slide" axis="1 0 0" range="-0.2 1.2" damping="0"/>
@@ -156,7 +168,8 @@ def build_xml(config: SimConfig) -> str:
       <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6"/>
       <geom name="ball" type="sphere" size="{config.finger_radius}" mass="{config.finger_mass}"
             material="finger"
-            contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}"/>
+            contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}" priority="2"
+            solref="{config.contact_solref}" solimp="{config.contact_solimp}"/>
     </body>
 {grasps}
     <flexcomp name="cloth" type="grid" count="{n} {n} 1" spacing="{spacing:.6f} {spacing:.6f} 0.1"
@@ -165,7 +178,7 @@ def build_xml(config: SimConfig) -> str:
       <elasticity young="{config.young}" poisson="0.2" thickness="3.5e-4" elastic2d="both" damping="0.01"
                   yield="0 {config.bending_yield}"/>
       <contact condim="3" friction="{config.friction}" solref="{config.contact_solref}"
-               solimp="0.95 0.99 0.0001"
+               solimp="{config.contact_solimp}"
                contype="3" conaffinity="3" selfcollide="{config.selfcollide}"/>
     </flexcomp>
   </worldbody>

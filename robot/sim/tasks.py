@@ -5,7 +5,12 @@
   raises a ridge above 2.5 cm undone), a 1.5 s settle, centred: wrinkles and buckles only,
   which 2D pushes can remove.
 - hard: one seeded corner folded flat onto the cloth first (grasped by a temporary weld, laid
-  over along an arc, released), then the easy crumpling.
+  over along an arc, released), then the easy crumpling. Only the two corners whose crease runs
+  along the flex grid's triangle diagonals are folded (`FOLDABLE_CORNERS`): the grid splits every
+  cell along the same (+1, +1) diagonal, so a crease across it is a staircase of cell edges that
+  cannot bend sharp, and corners 0 and 3 stand in a 3–4 cm loop however they are laid or pressed.
+  Half the seeds then turn the folded cloth a quarter turn, so the flap lies at any of the four
+  corners of the table's view.
 
 A built state is the MuJoCo integration state (positions, velocities and the flex plasticity),
 saved under `$MWORD_CACHE` (default `~/.cache/mword-console/sim`) in a file keyed by the task,
@@ -30,12 +35,15 @@ from .world import SimExploded, SimWorld
 
 TaskName = Literal["flat", "easy", "hard"]
 TASKS: tuple[TaskName, ...] = ("flat", "easy", "hard")
-BUILDER_VERSION = 2
+BUILDER_VERSION = 3
 CRUMPLE_PUSHES = (10, 17)  # [low, high) short inward pushes per crumpled state
 ATTEMPTS = 30  # pushes drawn at most per state (easy undoes those that fold the cloth over)
 MAX_FLIPPED = 0.015  # share of triangles the crumpling may turn upside down
 MAX_RIDGE = 0.025  # m: highest vertex the crumpling may leave
 SETTLE_S = 1.5  # s the crumpled cloth rests before it is saved (it stops moving in ~1 s)
+# Corners whose fold crease (perpendicular to the corner's diagonal) lies along the grid's
+# triangle diagonals, so it can bend sharp and the flap lies flat on the lower layer.
+FOLDABLE_CORNERS = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -90,19 +98,6 @@ def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
     return pushes
 
 
-def iron_flap(world: SimWorld, corner_xy: np.ndarray, landing: np.ndarray) -> None:
-    """Smooth a fresh fold flat as a hand would: three drags over the flap from the crease toward
-    the folded corner. The fold is held in an arc while it is laid over, and the bending
-    plasticity keeps part of that arc; without this the flap stands 2–4 cm high."""
-    crease = (corner_xy + landing) / 2
-    toward = (landing - crease) / np.linalg.norm(landing - crease)
-    along = np.array([-toward[1], toward[0]])
-    length = float(np.linalg.norm(landing - crease)) - world.config.finger_radius
-    for offset in (0.0, -0.05, 0.05):
-        start = crease + along * offset + toward * world.config.finger_radius
-        world.press_drag_lift(start, start + toward * length * (1 - abs(offset) * 6), honour_stop=False)
-
-
 def centre(world: SimWorld) -> None:
     """Translate the cloth so its bounding box is centred where the flat cloth lies."""
     vertices = world.cloth_vertices()[:, :2]
@@ -123,12 +118,12 @@ def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
         return
     rng = np.random.default_rng([seed, TASKS.index(task)])
     if task == "hard":
-        corner = int(rng.integers(4))
+        corner = FOLDABLE_CORNERS[int(rng.integers(len(FOLDABLE_CORNERS)))]
         corner_xy = np.array(world.config.rest_position(world.config.corner_vertices[corner])[:2])
         center = np.array(world.config.cloth_center)
         landing = corner_xy + (center - corner_xy) * float(rng.uniform(0.9, 1.1))
-        world.fold_corner(corner, landing)
-        iron_flap(world, corner_xy, landing)
+        world.fold_corner(corner, landing)  # it lies flat as laid: no ironing (drags roll it up)
+        world.turn_cloth(int(rng.integers(2)))  # a quarter turn puts the flap at corner 0 or 3
     crumple(world, rng)
     world.simulate(SETTLE_S)
     centre(world)

@@ -90,6 +90,23 @@ class SimWorld:
             mujoco.mj_forward(self.model, self.data)
             self.version += 1
 
+    def turn_cloth(self, quarter_turns: int) -> None:
+        """Turn the whole cloth on the table by quarter turns about its bounding-box centre (a rigid
+        motion: shape, velocities and plasticity go with it). The task builder folds only corners
+        whose crease the mesh can make sharp and turns the result, so a flap lies at any corner."""
+        cos, sin = round(np.cos(np.pi / 2 * quarter_turns)), round(np.sin(np.pi / 2 * quarter_turns))
+        rotation = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]])
+        with self.lock:
+            joints = self._vertex_joints.reshape(-1, 3)  # each vertex body slides along x, y, z
+            positions, velocities = self.model.jnt_qposadr[joints], self.model.jnt_dofadr[joints]
+            origin = self.model.body_pos[self.model.flex_vertbodyid[: self.model.flex_vertnum[0]]]
+            current = origin + self.data.qpos[positions]
+            middle = np.append((current[:, :2].min(axis=0) + current[:, :2].max(axis=0)) / 2, 0.0)
+            self.data.qpos[positions] = middle + (current - middle) @ rotation.T - origin
+            self.data.qvel[velocities] = self.data.qvel[velocities] @ rotation.T
+            mujoco.mj_forward(self.model, self.data)
+            self.version += 1
+
     def finger_position(self) -> np.ndarray:
         with self.lock:
             return self.data.qpos[self._finger_qpos : self._finger_qpos + 3].copy()
