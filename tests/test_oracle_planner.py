@@ -1,5 +1,7 @@
 """The mesh oracle plans on a private copy of the world and flattens an easy task."""
 
+from itertools import islice
+
 import numpy as np
 
 from robot.sim import SimWorld, mesh
@@ -42,8 +44,27 @@ def test_the_oracle_only_proposes_allowed_pushes():
     world = SimWorld()
     load_task(world, "easy", SEED)
     oracle = MeshOracle(world.config, candidates=4)
-    proposals = oracle.proposals(world.cloth_vertices())
+    proposals = list(islice(oracle.proposals(world.cloth_vertices()), 8))
     refused = {tuple(np.round(e, 9)) for _, e in proposals[::2]}  # every other candidate refused
-    start, end = oracle.plan(world, allowed=lambda s, e: tuple(np.round(e, 9)) not in refused)
-    assert tuple(np.round(end, 9)) not in refused
+    start, end = oracle.plan(world, fit=lambda s, e: None if tuple(np.round(e, 9)) in refused else e)
     assert any(np.allclose(end, e) for _, e in proposals[1::2])
+
+
+def test_the_oracle_simulates_and_returns_the_push_as_the_robot_would_shorten_it():
+    world = SimWorld()
+    load_task(world, "easy", SEED)
+    oracle = MeshOracle(world.config, candidates=2)
+    limit = world.config.cloth_center[0] + 0.01  # a reach that ends every push at x <= limit
+    shortened = []
+
+    def fit(start, end):
+        if start[0] > limit:
+            return None
+        if end[0] <= limit:
+            return end
+        shortened.append(start + (end - start) * (limit - start[0]) / (end[0] - start[0]))
+        return shortened[-1]
+
+    start, end = oracle.plan(world, fit)
+    assert shortened, "no candidate reached past the limit: the test exercised nothing"
+    assert start[0] <= limit and end[0] <= limit + 1e-9

@@ -15,6 +15,7 @@ from perception.errors import ConfigError
 from robot.geometry import project_points
 from robot.protocols import Push, TargetRefused
 from robot.rig import Rig
+from robot.workspace import longest_allowed_push
 
 from ..actions import ActionError, PixelAction
 from .base import Observation, PolicyContext
@@ -34,19 +35,21 @@ class OraclePolicy:
         self.world = context.rig.world
         self.planner = MeshOracle(self.world.config)
 
-    def _allowed(self, start: np.ndarray, end: np.ndarray) -> bool:
-        """Only pushes the robot takes whole: the lookahead simulated the full length."""
+    def _fit(self, start: np.ndarray, end: np.ndarray) -> np.ndarray | None:
+        """Where the robot would really end this push: shortened to its reach as the engine does
+        (`longest_allowed_push`), or None if it refuses it."""
         delta = np.asarray(end, float) - np.asarray(start, float)
         point = (float(start[0]), float(start[1]), self.rig.table.finger_center_z)
+        requested = Push.of(point, delta, float(np.linalg.norm(delta)))
         try:
-            self.rig.robot.check_push(Push.of(point, delta, float(np.linalg.norm(delta))))
+            push = longest_allowed_push(self.rig.robot.check_push, requested)
         except TargetRefused:
-            return False
-        return True
+            return None
+        return np.asarray(push.end[:2], float)
 
     def decide(self, observation: Observation) -> PixelAction:
         try:
-            start, end = self.planner.plan(self.world, self._allowed)
+            start, end = self.planner.plan(self.world, self._fit)
         except TargetRefused as error:
             raise ActionError(str(error)) from None
         frame, z = observation.frame, self.rig.table.cloth_top_z

@@ -11,7 +11,7 @@ only read. A greedy farthest-vertex rule without the lookahead stalls at rC 0.94
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -25,6 +25,7 @@ MIN_SPACING = 0.05  # m between the vertices candidates start from
 MIN_PUSH, MAX_PUSH = 0.03, 0.12  # m
 LENGTH_FACTORS = (1.0, 1.6)  # push length per displacement; the cloth follows a drag by ~90 %
 BACK_OFF = 0.01  # m the press starts behind the vertex, so the ball covers it and cloth behind it
+Fit = Callable[[np.ndarray, np.ndarray], "np.ndarray | None"]  # (start, end) -> end the robot runs, or None
 
 
 def rigid_fit(source: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -44,26 +45,26 @@ class MeshOracle:
         self.rest = np.array([config.rest_position(v) for v in range(config.grid**2)])
         self._lookahead: tuple[SimWorld, np.ndarray] | None = None  # built on first use: a second model
 
-    def proposals(self, vertices: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Candidate (start_xy, end_xy) finger-centre pushes for the cloth in `vertices`."""
+    def proposals(self, vertices: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Candidate (start_xy, end_xy) finger-centre pushes for the cloth in `vertices`, the most
+        displaced vertex first, each at every `LENGTH_FACTORS` length. Lazy: `plan` takes as many as
+        it needs once the ones the robot cannot reach are skipped."""
         current = vertices[:, :2]
         goal = rigid_fit(self.rest[:, :2], current)
         displacement = goal - current
         distance = np.linalg.norm(displacement, axis=1)
         chosen: list[int] = []
         for vertex in np.argsort(-distance):
-            if distance[vertex] < 1e-3 or len(chosen) * len(LENGTH_FACTORS) >= self.candidates:
-                break
-            if all(np.linalg.norm(current[vertex] - current[c]) >= MIN_SPACING for c in chosen):
-                chosen.append(int(vertex))
-        pushes = []
-        for vertex in chosen:
+            if distance[vertex] < 1e-3:
+                return
+            if any(np.linalg.norm(current[vertex] - current[c]) < MIN_SPACING for c in chosen):
+                continue
+            chosen.append(int(vertex))
             direction = displacement[vertex] / distance[vertex]
             start = current[vertex] - direction * BACK_OFF
             for factor in LENGTH_FACTORS:
                 length = float(np.clip(distance[vertex] * factor + BACK_OFF, MIN_PUSH, MAX_PUSH))
-                pushes.append((start, start + direction * length))
-        return pushes[: self.candidates]
+                yield start, start + direction * length
 
     def _private_world(self) -> tuple[SimWorld, np.ndarray]:
         if self._lookahead is None:
@@ -79,17 +80,22 @@ class MeshOracle:
         world.simulate(SETTLE_AFTER_PUSH_S)
         return mesh.top_coverage(world.cloth_vertices(), triangles, self.config.cloth_center)
 
-    def plan(
-        self,
-        world: SimWorld,
-        allowed: Callable[[np.ndarray, np.ndarray], bool] = lambda s, e: True,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The best allowed candidate push (start_xy, end_xy) for the live `world`'s cloth.
+    def plan(self, world: SimWorld, fit: Fit = lambda start, end: end) -> tuple[np.ndarray, np.ndarray]:
+        """The best of `candidates` pushes (start_xy, end_xy) for the live `world`'s cloth.
 
-        Raises TargetRefused if no candidate is allowed."""
+        `fit(start, end)` says what the robot would really run: the same end, a nearer one (the
+        push shortened to the reach), or None (refused). Candidates are fitted before the lookahead,
+        so the push simulated is the push sent; refused ones make room for the next proposal.
+        Raises TargetRefused if no proposal can be fitted."""
         with world.lock:
             state, vertices = world.get_state(), world.cloth_vertices()
-        pushes = [(s, e) for s, e in self.proposals(vertices) if allowed(s, e)]
+        pushes: list[tuple[np.ndarray, np.ndarray]] = []
+        for start, end in self.proposals(vertices):
+            fitted = fit(start, end)
+            if fitted is not None:
+                pushes.append((start, np.asarray(fitted, float)))
+            if len(pushes) == self.candidates:
+                break
         if not pushes:
             raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
         scores = [self.score(state, s, e) for s, e in pushes]
