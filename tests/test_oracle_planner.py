@@ -54,17 +54,6 @@ def test_the_oracle_simulates_and_returns_the_push_as_the_robot_would_shorten_it
     world = SimWorld()
     load_task(world, "easy", SEED)
     oracle = MeshOracle(world.config, candidates=2)
-    limit = world.config.cloth_center[0] + 0.01  # a reach that ends every push at x <= limit
-    shortened = []
-
-    def fit(start, end):
-        if start[0] > limit:
-            return None
-        if end[0] <= limit:
-            return end
-        shortened.append(start + (end - start) * (limit - start[0]) / (end[0] - start[0]))
-        return shortened[-1]
-
-    start, end = oracle.plan(world, fit)
-    assert shortened, "no candidate reached past the limit: the test exercised nothing"
-    assert start[0] <= limit and end[0] <= limit + 1e-9
+    halves = [(s, s + (e - s) / 2) for s, e in islice(oracle.proposals(world.cloth_vertices()), 2)]
+    start, end = oracle.plan(world, fit=lambda s, e: s + (e - s) / 2)  # a reach that halves every push
+    assert any(np.allclose(start, s) and np.allclose(end, e) for s, e in halves)

@@ -118,9 +118,12 @@ def test_mwords_drag_raises_coverage_and_an_inward_drag_buckles_flat_cloth(sim, 
     assert world.cloth_vertices()[:, 2].max() > 0.012
 
 
-def test_creases_persist_instead_of_springing_flat(sim, easy_state):
+@pytest.mark.parametrize("task", ["easy", "hard"])
+def test_creases_persist_instead_of_springing_flat(sim, task):
+    """5 s more settling changes rC by < 0.005 (issue 13). Stiffer contacts (-4e5) held the press
+    better but chattered, and the hard fold crept open by 0.03 in 7.5 s."""
     world, camera, _ = sim
-    world.set_state(easy_state)
+    load_task(world, task, EASY[1])
     flat = mesh.top_coverage(
         SimWorld().cloth_vertices(), mesh.triangles(world.model), world.config.cloth_center
     )

@@ -86,7 +86,7 @@ def test_the_hard_flap_lies_flat_on_the_cloth(world, geometry):
 @pytest.mark.parametrize("xy", [(0.5, 0.0), (0.5083, 0.0083)], ids=["on-a-vertex", "mid-cell"])
 def test_a_pressed_finger_rests_on_the_cloth_and_the_cloth_on_the_table(world, xy):
     """The press is carried by the cloth: before the contacts were stiffened the ball went through
-    the cloth onto the table (centre at its radius) and squeezed the cloth 4.6 mm into the table."""
+    the cloth onto the table (centre at its radius) and squeezed the cloth 4.6–5 mm into it."""
     world.reset_flat()
     xy = np.array(xy)
     world.teleport_finger((xy[0], xy[1], world.touch_height(xy)))
@@ -97,14 +97,14 @@ def test_a_pressed_finger_rests_on_the_cloth_and_the_cloth_on_the_table(world, x
     vertices = world.cloth_vertices()
     under = np.linalg.norm(vertices[:, :2] - xy, axis=1) < world.config.finger_radius
     assert world.finger_position()[2] > world.config.finger_radius + radius
-    assert vertices[under, 2].min() > radius - 0.0015
+    assert vertices[under, 2].min() > radius - 0.002
     world.reset_flat()
 
 
 def test_pushes_drag_the_cloth_under_the_finger(world):
     """The finger grips the cloth harder than the table holds it (friction 1.2 against 0.8 at a
     3 N press), so the cloth under the ball goes with it. Measured over an inward, an outward and a
-    sideways drag of 88 mm on flat cloth: the vertex under the ball follows 55 % of the drag
+    sideways drag of 88 mm on flat cloth: the vertex under the ball follows 56 % of the drag
     (at friction 1.0 against 0.8 and 1 N the ball slid over the cloth: 39 %)."""
     followed = []
     for start, end in [((0.40, 0.0), (0.488, 0.0)), ((0.40, 0.0), (0.312, 0.0)), ((0.5, 0.05), (0.5, 0.138))]:

@@ -38,10 +38,12 @@ class SimConfig:
     # cloth relaxed by 0.010 rC in 5 s (the issue allows 0.005); 0.8 is a cotton or felt table cover.
     table_friction: float = 0.8
     selfcollide: str = "auto"
-    # Direct (negative) contact stiffness and damping for every cloth contact. The 80 mg vertices make
-    # MuJoCo's usual solref soft: at -4000 -4000 a 1 N press squeezed the cloth 4.6 mm into the table and
-    # the ball sat on the table through it; -4e5 carries a 3 N press with the cloth above the table.
-    contact_solref: str = "-400000 -12000"
+    # Direct (negative) contact stiffness and damping for every cloth contact: a trade-off at this
+    # timestep. The 80 mg vertices make soft contacts give under the finger: at -4000 -4000 a press sat
+    # the ball on the table through the cloth, squeezed 5 mm into it; at -4e5 -1.2e4 the press is held
+    # but the contacts chatter and crumples creep flat (+0.03 rC in 7.5 s). -2e5 -3000 holds the ball
+    # 4 mm above the table on a cloth squeezed 1.6 mm, and creeps ≤ 0.003 rC in 7.5 s.
+    contact_solref: str = "-200000 -3000"
     contact_solimp: str = "0.95 0.99 0.0001"
     finger_radius: float = 0.02
     finger_friction: float = 1.2  # a rubber-tipped finger on cotton
