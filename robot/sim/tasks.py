@@ -2,7 +2,7 @@
 
 - flat: the cloth as built, settled — the reference the thesis measures before making wrinkles.
 - easy: 10–16 short seeded inward pushes from the edges (any that folds the cloth over or
-  raises a ridge above 2.5 cm undone), a 1.5 s settle, centred: wrinkles and buckles only,
+  raises a ridge above 2.5 cm undone), a 3 s settle, centred: wrinkles and buckles only,
   which 2D pushes can remove.
 - hard: one seeded corner folded flat onto the cloth first (grasped by a temporary weld, laid
   over along an arc, released), then the easy crumpling. Only the two corners whose crease runs
@@ -35,12 +35,12 @@ from .world import SimExploded, SimWorld
 
 TaskName = Literal["flat", "easy", "hard"]
 TASKS: tuple[TaskName, ...] = ("flat", "easy", "hard")
-BUILDER_VERSION = 3
+BUILDER_VERSION = 4
 CRUMPLE_PUSHES = (10, 17)  # [low, high) short inward pushes per crumpled state
 ATTEMPTS = 30  # pushes drawn at most per state (easy undoes those that fold the cloth over)
 MAX_FLIPPED = 0.015  # share of triangles the crumpling may turn upside down
 MAX_RIDGE = 0.025  # m: highest vertex the crumpling may leave
-SETTLE_S = 1.5  # s the crumpled cloth rests before it is saved (it stops moving in ~1 s)
+SETTLE_S = 3.0  # s the crumpled cloth rests before it is saved: a hard fold can take 2.5 s to settle
 # Corners whose fold crease (perpendicular to the corner's diagonal) lies along the grid's
 # triangle diagonals, so it can bend sharp and the flap lies flat on the lower layer.
 FOLDABLE_CORNERS = (1, 2)
