@@ -142,7 +142,15 @@ def test_ctrl_c_cancels_the_queue_and_keeps_every_finished_trial(tmp_path, stop)
         *bench(out, tmp_path / "none", "--seeds", "0-3", "--workers", "1", "--policies", "random"),
     ]
     process = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, start_new_session=True
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        start_new_session=True,
+        # A shell's background job ignores SIGINT and Python keeps an inherited SIG_IGN: give the
+        # bench the default disposition a terminal gives it, however pytest itself was started.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out / "results.csv").is_file():

@@ -260,6 +260,7 @@ def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
     choose_actor(page, "mword")
     wait_for(lambda: console.state.settings.actor == "mword", what="the actor set")
     console.state.settings.max_steps = 8
+    console.state.settings.task = "hard"  # mWORD takes all 8 steps on hard seed 0: no stop rule within reach
     start_trial(page, console)
     page.get_by_label("Auto-run policy").check()
     wait_for(lambda: console.engine.trial.steps >= 1, timeout=30, what="the first auto step")
