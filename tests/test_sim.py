@@ -230,7 +230,7 @@ def test_the_hard_task_has_a_corner_folded_over_the_cloth(sim, easy_state):
     vertices = world.cloth_vertices()
     hard = coverage(camera)
     corners = vertices[list(world.config.corner_vertices), :2]
-    middle = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
+    middle = mesh.footprint_centre(vertices)
     assert np.min(np.linalg.norm(corners - middle, axis=1)) < 0.12, "no corner lies over the cloth"
     world.reset_flat()
     assert hard < 0.92 * coverage(camera), "a corner folded over hides about 1/8 of the cloth"

@@ -18,7 +18,7 @@ def world():
 
 @pytest.fixture(scope="module")
 def geometry(world):
-    rest = np.array([world.config.rest_position(v) for v in range(world.config.grid**2)])
+    rest = world.config.rest_positions()
     return rest, mesh.triangles(world.model), mesh.edges(world.model)
 
 
@@ -47,8 +47,7 @@ def test_built_tasks_do_not_pierce_and_fold_over_as_defined(world, geometry, tas
     vertices = world.cloth_vertices()
     assert mesh.pierced_triangles(vertices, triangles, edges) == 0
     assert flipped[0] <= mesh.flipped_fraction(vertices, rest, triangles) <= flipped[1]
-    middle = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
-    assert np.linalg.norm(middle - world.config.cloth_center) < 0.005
+    assert np.linalg.norm(mesh.footprint_centre(vertices) - world.config.cloth_center) < 0.005
 
 
 def test_a_build_with_the_e_stop_engaged_is_whole_cached_and_the_same_bit_for_bit(world):
@@ -125,7 +124,7 @@ def test_a_quarter_turn_moves_the_cloth_rigidly_and_four_undo_it(world, geometry
     before = world.cloth_vertices()
     world.turn_cloth(1)
     turned = world.cloth_vertices()
-    middle = (before[:, :2].min(axis=0) + before[:, :2].max(axis=0)) / 2
+    middle = mesh.footprint_centre(before)
     expected = middle + (before[:, :2] - middle) @ np.array([[0.0, 1.0], [-1.0, 0.0]])
     assert np.allclose(turned[:, :2], expected, atol=1e-9)
     assert np.allclose(turned[:, 2], before[:, 2], atol=1e-12)

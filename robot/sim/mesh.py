@@ -86,6 +86,12 @@ def pierced_triangles(vertices: np.ndarray, tris: np.ndarray, mesh_edges: np.nda
     return int(len(np.unique(t_index[hit])))
 
 
+def footprint_centre(vertices: np.ndarray) -> np.ndarray:
+    """(2,) centre of the cloth's top-view bounding box: where the task builder centres it."""
+    xy = vertices[:, :2]
+    return (xy.min(axis=0) + xy.max(axis=0)) / 2
+
+
 def height_std(vertices: np.ndarray) -> float:
     """Spread of vertex heights (m): 0 for flat cloth, grows with wrinkle height."""
     return float(np.std(vertices[:, 2]))

@@ -73,6 +73,10 @@ class SimConfig:
         n = self.grid
         return 0, n - 1, n * (n - 1), n * n - 1
 
+    def rest_positions(self) -> np.ndarray:
+        """(n², 3) every vertex where the flat cloth lies as built (`rest_position` of each)."""
+        return np.array([self.rest_position(v) for v in range(self.grid**2)])
+
     def rest_position(self, vertex: int) -> tuple[float, float, float]:
         """Where a vertex lies in the flat cloth as built."""
         n, spacing = self.grid, self.cloth_size / (self.grid - 1)

@@ -42,7 +42,7 @@ class MeshOracle:
         self.config = config
         self.candidates = candidates
         self.drag_speed = drag_speed
-        self.rest = np.array([config.rest_position(v) for v in range(config.grid**2)])
+        self.rest = config.rest_positions()
         self._lookahead: tuple[SimWorld, np.ndarray] | None = None  # built on first use: a second model
 
     def proposals(self, vertices: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:

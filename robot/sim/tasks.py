@@ -70,7 +70,7 @@ def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
     """
     outline = edge_vertices(world.config.grid)
     tris = mesh.triangles(world.model)
-    rest = np.array([world.config.rest_position(v) for v in range(world.config.grid**2)])
+    rest = world.config.rest_positions()
     pushes: list[Push] = []
     wanted = int(rng.integers(*CRUMPLE_PUSHES))
     vertices = world.cloth_vertices()
@@ -100,9 +100,7 @@ def crumple(world: SimWorld, rng: np.random.Generator) -> list[Push]:
 
 def centre(world: SimWorld) -> None:
     """Translate the cloth so its bounding box is centred where the flat cloth lies."""
-    vertices = world.cloth_vertices()[:, :2]
-    middle = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
-    world.shift_cloth(np.asarray(world.config.cloth_center) - middle)
+    world.shift_cloth(np.asarray(world.config.cloth_center) - mesh.footprint_centre(world.cloth_vertices()))
 
 
 def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
@@ -140,9 +138,7 @@ def check_state(world: SimWorld, state: np.ndarray) -> None:
         world.check_sane()
     except SimExploded as error:
         raise ValueError(str(error)) from error
-    vertices = world.cloth_vertices()[:, :2]
-    middle = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
-    if np.linalg.norm(middle - world.config.cloth_center) > 0.01:
+    if np.linalg.norm(mesh.footprint_centre(world.cloth_vertices()) - world.config.cloth_center) > 0.01:
         raise ValueError("cached cloth is not centred")
 
 

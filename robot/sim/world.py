@@ -17,6 +17,7 @@ import numpy as np
 
 from perception.errors import MwordError
 
+from . import mesh
 from .model import SimConfig, build_xml, paint_fabric
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -101,7 +102,7 @@ class SimWorld:
             positions, velocities = self.model.jnt_qposadr[joints], self.model.jnt_dofadr[joints]
             origin = self.model.body_pos[self.model.flex_vertbodyid[: self.model.flex_vertnum[0]]]
             current = origin + self.data.qpos[positions]
-            middle = np.append((current[:, :2].min(axis=0) + current[:, :2].max(axis=0)) / 2, 0.0)
+            middle = np.append(mesh.footprint_centre(current), 0.0)
             self.data.qpos[positions] = middle + (current - middle) @ rotation.T - origin
             self.data.qvel[velocities] = self.data.qvel[velocities] @ rotation.T
             mujoco.mj_forward(self.model, self.data)
