@@ -99,7 +99,7 @@ def test_bad_actions_are_refused_and_nothing_is_logged(engine):
         PixelAction.from_clicks((100, 100), (100.5, 100), 90)
 
 
-def test_a_push_leaving_the_workspace_is_shortened_to_its_edge_or_refused_if_configured(engine):
+def test_a_push_leaving_the_reach_is_shortened_to_its_edge_or_refused_if_configured(engine):
     trial = engine.start_trial("human", "easy", 0)
     frame = engine.last.frame
     table = engine.rig.table
@@ -109,9 +109,9 @@ def test_a_push_leaving_the_workspace_is_shortened_to_its_edge_or_refused_if_con
         frame.base_T_cam,
         np.array([[0.31, 0.0, table.cloth_top_z], [0.21, 0.0, table.cloth_top_z]]),
     )
-    toward_the_base = PixelAction(tuple(start), tuple(end), "human")  # 0.10 m, the box ends at x = 0.25
+    toward_the_base = PixelAction(tuple(start), tuple(end), "human")  # 0.10 m, the reach ends at x ≈ 0.25
     engine.config = dataclasses.replace(engine.config, min_push_fraction=1.0)
-    with pytest.raises(TargetRefused, match="outside the workspace"):
+    with pytest.raises(TargetRefused, match="out of the Panda's reach"):
         engine.execute(toward_the_base)
     engine.config = dataclasses.replace(engine.config, min_push_fraction=0.5)
     record = engine.execute(toward_the_base)

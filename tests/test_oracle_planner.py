@@ -3,7 +3,9 @@
 from itertools import islice
 
 import numpy as np
+import pytest
 
+from robot.protocols import TargetRefused
 from robot.sim import SimWorld, mesh
 from robot.sim.oracle import MeshOracle, rigid_fit
 from robot.sim.tasks import load_task
@@ -57,3 +59,16 @@ def test_the_oracle_simulates_and_returns_the_push_as_the_robot_would_shorten_it
     halves = [(s, s + (e - s) / 2) for s, e in islice(oracle.proposals(world.cloth_vertices()), 2)]
     start, end = oracle.plan(world, fit=lambda s, e: s + (e - s) / 2)  # a reach that halves every push
     assert any(np.allclose(start, s) and np.allclose(end, e) for s, e in halves)
+
+
+def test_when_every_push_toward_the_flat_shape_is_refused_the_oracle_drags_the_cloth_back():
+    world = SimWorld()
+    load_task(world, "easy", SEED)
+    oracle = MeshOracle(world.config, candidates=2)
+    with pytest.raises(TargetRefused, match="every candidate"):  # centred: nothing to drag back
+        oracle.plan(world, fit=lambda s, e: None)
+    world.shift_cloth(np.array([-0.06, 0.02]))  # slid toward the robot by earlier pushes
+    centre = mesh.footprint_centre(world.cloth_vertices())
+    start, end = oracle.plan(world, fit=lambda s, e: e if np.allclose(s, centre) else None)
+    assert np.allclose(start, centre)
+    assert np.allclose(end - start, [0.06, -0.02], atol=1e-6)

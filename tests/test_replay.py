@@ -144,7 +144,9 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         )
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.locator("canvas").first.wait_for()
-        wait_for(lambda: (page.wait_for_timeout(100), len(images) >= 2)[1], what="the first frames")
+        # viser batches messages, so both sessions' images may come in one websocket frame; the
+        # screenshot below checks that both are drawn
+        wait_for(lambda: (page.wait_for_timeout(100), len(images) >= 1)[1], what="the first frames")
         canvas = page.locator("canvas").first.bounding_box()
         assert canvas["width"] < 1100  # beside the docked panel
 

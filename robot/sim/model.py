@@ -50,10 +50,12 @@ class SimConfig:
     finger_table_friction: float = 0.1
     finger_mass: float = 0.5  # kg; soft contacts sink by ~F·(2·timestep)²/m: 0.1 kg sank 2.5 mm at 1 N
     press_force: float = 3.0  # N: the Franka's default press (stiffness_z 300 N/m × press_depth 10 mm)
-    # The finger-centre box (base frame, m) pushes must stay in. Along y it leaves 25 cm beside the
-    # cloth; along x the Panda's tool-down reach at table height (x 0.30–0.75 m at y = 0, checked
-    # separately by PandaReach) is the tighter limit, so the box does not pretend otherwise.
-    workspace_lower: tuple[float, float, float] = (0.25, -0.45, 0.0)
+    # The finger-centre box (base frame, m) pushes must stay in: the Panda's tool-down reach at table
+    # height (PandaReach, checked separately) is the real limit, so the box only bounds the table
+    # beside it. That reach is an annulus about the base, about r 0.25–0.80 m at y = 0 but x ≥ 0.16 m
+    # at y = ±0.2, so a box edge at x = 0.25 refused near-side pushes the arm reaches (the oracle's
+    # on unseen seeds); along y it leaves 25 cm beside the cloth.
+    workspace_lower: tuple[float, float, float] = (0.15, -0.45, 0.0)
     workspace_upper: tuple[float, float, float] = (0.80, 0.45, 0.45)
     camera_height: float = 0.75
     camera_fovy: float = 50.0

@@ -66,6 +66,20 @@ class MeshOracle:
                 length = float(np.clip(distance[vertex] * factor + BACK_OFF, MIN_PUSH, MAX_PUSH))
                 yield start, start + direction * length
 
+    def recentring_push(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """A drag from the middle of the cloth's footprint toward where the flat cloth lies, or None
+        if it lies there already (within `MIN_PUSH`).
+
+        Pushes slide the light cloth a little each time, and after a few it can sit at the edge of
+        the reach with the rest of its fold out there too (unseen hard seeds 100 and 102: 6–8 cm
+        off-centre, every candidate refused). Moving the cloth back brings them into reach."""
+        centre = mesh.footprint_centre(vertices)
+        offset = np.asarray(self.config.cloth_center, float) - centre
+        distance = float(np.linalg.norm(offset))
+        if distance < MIN_PUSH:
+            return None
+        return centre, centre + offset / distance * min(distance, MAX_PUSH)
+
     def _private_world(self) -> tuple[SimWorld, np.ndarray]:
         if self._lookahead is None:
             world = SimWorld(self.config)
@@ -86,7 +100,8 @@ class MeshOracle:
         `fit(start, end)` says what the robot would really run: the same end, a nearer one (the
         push shortened to the reach), or None (refused). Candidates are fitted before the lookahead,
         so the push simulated is the push sent; refused ones make room for the next proposal.
-        Raises TargetRefused if no proposal can be fitted."""
+        If none can, and the cloth has slid off-centre, it drags the cloth back (`recentring_push`).
+        Raises TargetRefused if that cannot be fitted either."""
         with world.lock:
             state, vertices = world.get_state(), world.cloth_vertices()
         pushes: list[tuple[np.ndarray, np.ndarray]] = []
@@ -97,6 +112,10 @@ class MeshOracle:
             if len(pushes) == self.candidates:
                 break
         if not pushes:
-            raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
+            recentre = self.recentring_push(vertices)
+            fitted = None if recentre is None else fit(*recentre)
+            if recentre is None or fitted is None:
+                raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
+            return recentre[0], np.asarray(fitted, float)
         scores = [self.score(state, s, e) for s, e in pushes]
         return pushes[int(np.argmax(scores))]
