@@ -9,6 +9,7 @@ from app.policies import PolicyContext, available_policies, make_policy
 from perception import MwordConfig
 from perception.errors import ConfigError
 from robot.geometry import pixels_to_plane
+from robot.protocols import Push
 from robot.recorded import open_recorded_rig
 from robot.sim.rig import open_sim_rig
 
@@ -35,4 +36,20 @@ def test_the_oracles_pixels_map_back_onto_the_push_it_planned(tmp_path):
         assert push["distance"] == pytest.approx(push["requested_distance"])  # only whole pushes are planned
         assert np.allclose(push["point"][:2], start[:2], atol=1e-6)
         assert np.linalg.norm(end[:2] - start[:2]) == pytest.approx(push["distance"], abs=1e-6)
+        engine.close()
+
+
+def test_the_oracle_only_plans_pushes_the_engine_accepts_from_the_camera_frame(tmp_path):
+    """The mesh reaches where the camera does not: a push from a point the robot reaches but the
+    camera cannot see (y = 0.40 m; the view ends at ±0.35 m) is one the engine refuses, so the
+    oracle must not plan it."""
+    with open_sim_rig() as rig:
+        engine = TrialEngine(rig, sessions_root=tmp_path)
+        engine.start_trial("oracle", "easy", 0)
+        oracle = make_policy("oracle", PolicyContext(engine.config.mword, 0, rig))
+        frame = engine.last.frame
+        in_view = oracle._fit(np.array([0.5, 0.30]), np.array([0.5, 0.34]), frame)
+        assert in_view == pytest.approx([0.5, 0.34])
+        assert oracle._fit(np.array([0.5, 0.40]), np.array([0.5, 0.44]), frame) is None
+        rig.robot.check_push(Push.of((0.5, 0.40, rig.table.finger_center_z), (0.0, 1.0), 0.04))  # reachable
         engine.close()

@@ -13,11 +13,11 @@ import numpy as np
 
 from perception.errors import ConfigError
 from robot.geometry import project_points
-from robot.protocols import Push, TargetRefused
+from robot.protocols import Frame, Push, TargetRefused
 from robot.rig import Rig
 from robot.workspace import longest_allowed_push
 
-from ..actions import ActionError, PixelAction
+from ..actions import ActionError, PixelAction, check_on_image
 from .base import Observation, PolicyContext
 
 
@@ -35,9 +35,15 @@ class OraclePolicy:
         self.world = context.rig.world
         self.planner = MeshOracle(self.world.config)
 
-    def _fit(self, start: np.ndarray, end: np.ndarray) -> np.ndarray | None:
-        """Where the robot would really end this push: shortened to its reach as the engine does
-        (`longest_allowed_push`), or None if it refuses it."""
+    def _fit(self, start: np.ndarray, end: np.ndarray, frame: Frame) -> np.ndarray | None:
+        """Where the robot would really end this push, or None if the engine would refuse it: the
+        engine maps the push from `frame`'s pixels (an operation point off the image is refused;
+        the mesh reaches where the camera does not once the cloth slides to the edge of the view),
+        then shortens it to the reach (`longest_allowed_push`)."""
+        try:
+            check_on_image(self._action(start, end, frame), frame.intrinsics.width, frame.intrinsics.height)
+        except ActionError:
+            return None
         delta = np.asarray(end, float) - np.asarray(start, float)
         point = (float(start[0]), float(start[1]), self.rig.table.finger_center_z)
         requested = Push.of(point, delta, float(np.linalg.norm(delta)))
@@ -47,12 +53,9 @@ class OraclePolicy:
             return None
         return np.asarray(push.end[:2], float)
 
-    def decide(self, observation: Observation) -> PixelAction:
-        try:
-            start, end = self.planner.plan(self.world, self._fit)
-        except TargetRefused as error:
-            raise ActionError(str(error)) from None
-        frame, z = observation.frame, self.rig.table.cloth_top_z
+    def _action(self, start: np.ndarray, end: np.ndarray, frame: Frame) -> PixelAction:
+        """The push as pixels on `frame`, where the engine maps it back onto the cloth top."""
+        z = self.rig.table.cloth_top_z
         pixels = project_points(
             frame.intrinsics, frame.base_T_cam, np.array([[start[0], start[1], z], [end[0], end[1], z]])
         )
@@ -62,6 +65,14 @@ class OraclePolicy:
             self.name,
             frame.index,
         )
+
+    def decide(self, observation: Observation) -> PixelAction:
+        frame = observation.frame
+        try:
+            start, end = self.planner.plan(self.world, lambda s, e: self._fit(s, e, frame))
+        except TargetRefused as error:
+            raise ActionError(str(error)) from None
+        return self._action(start, end, frame)
 
 
 POLICY = OraclePolicy
