@@ -25,11 +25,10 @@ from robot.sim.gl import choose_gl_backend
 choose_gl_backend()  # before mujoco is imported: it reads MUJOCO_GL once
 
 import mujoco
-import numpy as np
 
+from app.actions import PixelAction, to_world
 from perception import analyze
-from robot.geometry import pixels_to_plane
-from robot.protocols import Push, TargetRefused
+from robot.protocols import TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
 from robot.sim.oracle import MeshOracle
@@ -92,19 +91,12 @@ def main() -> None:
     for step in range(args.actions):
         frame = camera.read()
         result = analyze(frame.image)
-        start, end = pixels_to_plane(
-            frame.intrinsics,
-            frame.base_T_cam,
-            np.array([result.operation_point, result.stretch_end]),
-            config.table.cloth_top_z,
-        )
-        delta = (end - start)[:2]
+        if result.operation_point is None or result.stretch_end is None:
+            print(f"  step {step}: mWORD found no wrinkle")
+            continue
         try:
-            requested = Push.of(
-                (start[0], start[1], config.table.finger_center_z),
-                delta / np.linalg.norm(delta),
-                float(np.linalg.norm(delta)),
-            )
+            action = PixelAction(result.operation_point, result.stretch_end, "mword")
+            requested = to_world(action, frame, config.table)  # as the engine maps mWORD's pixels
             report = robot.push(longest_allowed_push(robot.check_push, requested))  # as the engine does
         except TargetRefused as refusal:
             print(f"  step {step}: refused ({refusal})")

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from app.actions import PixelAction, to_world
 from perception import analyze
 from robot.geometry import pixels_to_plane, project_points
 from robot.protocols import Camera, Push, Robot, TargetRefused
@@ -38,19 +39,12 @@ def coverage(camera: SimCamera) -> float:
     return analyze(camera.read().image).coverage
 
 
-def mword_push(world, camera):
-    """mWORD's proposal on the current frame as (finger point, direction, distance) in metres."""
+def mword_push(world, camera) -> tuple[Push, float]:
+    """mWORD's proposal on the current frame in metres, as the engine maps it, and the coverage."""
     frame = camera.read()
     result = analyze(frame.image)
-    start, end = pixels_to_plane(
-        frame.intrinsics,
-        frame.base_T_cam,
-        np.array([result.operation_point, result.stretch_end]),
-        world.config.table.cloth_top_z,
-    )
-    delta = (end - start)[:2]
-    point = np.array([start[0], start[1], world.config.table.finger_center_z])
-    return point, delta / np.linalg.norm(delta), float(np.linalg.norm(delta)), result.coverage
+    action = PixelAction(result.operation_point, result.stretch_end, "mword")
+    return to_world(action, frame, world.config.table), result.coverage
 
 
 def test_the_sim_is_a_camera_and_a_robot(sim):
@@ -108,8 +102,8 @@ def test_mwords_drag_raises_coverage_and_an_inward_drag_buckles_flat_cloth(sim, 
     buckles and stays buckled)."""
     world, camera, robot = sim
     world.set_state(easy_state)
-    point, direction, distance, before = mword_push(world, camera)
-    robot.push(Push.of(point, direction, distance))
+    push, before = mword_push(world, camera)
+    robot.push(push)
     assert coverage(camera) > before + 0.003
     world.reset_flat()
     flat = coverage(camera)
@@ -187,16 +181,17 @@ def test_refused_targets_move_nothing(sim, easy_state, point, direction, distanc
 def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim, easy_state):
     world, camera, robot = sim
     world.set_state(easy_state)
-    point, direction, _, _ = mword_push(world, camera)
+    push, _ = mword_push(world, camera)
+    point = push.point
     timer = threading.Timer(0.25, robot.stop)
     timer.start()
-    report = robot.push(Push.of(point, direction, 0.2))
+    report = robot.push(Push.of(point, push.direction, 0.2))
     timer.join()
     dragged = np.linalg.norm(np.subtract(report.end[:2], point[:2]))
     assert dragged < 0.15
     assert report.stopped and "e-stop" in report.message and "stopped" in robot.state()
     with pytest.raises(TargetRefused, match="e-stop"):
-        robot.push(Push.of(point, direction, 0.05))
+        robot.push(Push.of(point, push.direction, 0.05))
     robot.reset_stop()
     assert robot.state() == "idle"
 
