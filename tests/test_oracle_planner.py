@@ -5,8 +5,10 @@ from itertools import islice
 import numpy as np
 import pytest
 
+from perception import analyze
 from robot.protocols import TargetRefused
 from robot.sim import SimWorld, mesh
+from robot.sim.camera import SimCamera
 from robot.sim.oracle import MeshOracle, rigid_fit
 from robot.sim.tasks import load_task
 
@@ -72,3 +74,19 @@ def test_when_every_push_toward_the_flat_shape_is_refused_the_oracle_drags_the_c
     start, end = oracle.plan(world, fit=lambda s, e: e if np.allclose(s, centre) else None)
     assert np.allclose(start, centre)
     assert np.allclose(end - start, [0.06, -0.02], atol=1e-6)
+
+
+def test_the_oracle_scores_only_the_cloth_the_camera_sees():
+    """rC is measured by the camera, so cloth slid out of its view counts as lost in the lookahead
+    too (scored over the whole table, the oracle once slid a cloth out of view for rC 0.76)."""
+    world = SimWorld()
+    camera = SimCamera(world)
+    oracle = MeshOracle(world.config)
+    away = (np.array([0.5, -0.30]), np.array([0.5, -0.27]))  # a drag on the bare table
+    ratios = []
+    for shift in (0.0, 0.20):  # the cloth's edge at y = 0.40 m, 5 cm beyond the view's
+        world.reset_flat()
+        world.shift_cloth(np.array([0.0, shift]))
+        ratios.append(oracle.score(world.get_state(), *away) / analyze(camera.read().image).coverage)
+    camera.close()
+    assert ratios[1] == pytest.approx(ratios[0], rel=0.02)

@@ -70,6 +70,11 @@ class SimConfig:
         )
 
     @property
+    def view_extent(self) -> float:
+        """Side (m) of the square the top camera sees on the table, centred under it."""
+        return 2 * self.camera_height * float(np.tan(np.radians(self.camera_fovy) / 2))
+
+    @property
     def corner_vertices(self) -> tuple[int, int, int, int]:
         """Flex vertex indices of the corners; vertex ix·n + iy sits at grid column ix, row iy."""
         n = self.grid

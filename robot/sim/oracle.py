@@ -5,8 +5,10 @@ fitted rigidly (2D Kabsch: rotation + translation) to the current vertices, and 
 farthest from their fitted flat positions are pushed toward them, each at two lengths. Each
 candidate is executed on a private copy of the world (a second `SimWorld` of the same config,
 restored with `set_state`) exactly as `SimRobot.push` runs it — press–drag–lift, then 0.2 s of
-settling — and scored by the mesh's top-view coverage (`mesh.top_coverage`). The live world is
-only read. A greedy farthest-vertex rule without the lookahead stalls at rC 0.94–0.98.
+settling — and scored by the mesh's top-view coverage inside the camera's view (`mesh.top_coverage`),
+what the trial's rC measures. Once the cloth has slid off-centre a drag back toward the middle
+joins the candidates. The live world is only read. A greedy farthest-vertex rule without the
+lookahead stalls at rC 0.94–0.98.
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ class MeshOracle:
 
         Pushes slide the light cloth a little each time, and after a few it can sit at the edge of
         the reach with the rest of its fold out there too (unseen hard seeds 100 and 102: 6–8 cm
-        off-centre, every candidate refused). Moving the cloth back brings them into reach."""
+        off-centre, every candidate refused), or at the edge of the camera's view (hard seed 18).
+        Moving the cloth back brings them into reach and view."""
         centre = mesh.footprint_centre(vertices)
         offset = np.asarray(self.config.cloth_center, float) - centre
         distance = float(np.linalg.norm(offset))
@@ -87,21 +90,26 @@ class MeshOracle:
         return self._lookahead
 
     def score(self, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
-        """Top-view coverage (m²) after executing the push on the private copy from `state`."""
+        """Top-view coverage (m²) inside the camera's view after executing the push on the private
+        copy from `state`: the trial's rC is measured by the camera, so cloth pushed out of view
+        must count as lost (scored over the whole table, hard seed 18 slid its cloth out of view
+        and ended at rC 0.76 while the mesh said 0.97)."""
         world, triangles = self._private_world()
         world.set_state(state)
         world.press_drag_lift(start, end, speed=self.drag_speed)
         world.simulate(SETTLE_AFTER_PUSH_S)
-        return mesh.top_coverage(world.cloth_vertices(), triangles, self.config.cloth_center)
+        return mesh.top_coverage(
+            world.cloth_vertices(), triangles, self.config.cloth_center, self.config.view_extent
+        )
 
     def plan(self, world: SimWorld, fit: Fit = lambda start, end: end) -> tuple[np.ndarray, np.ndarray]:
-        """The best of `candidates` pushes (start_xy, end_xy) for the live `world`'s cloth.
+        """The best of `candidates` pushes (start_xy, end_xy) for the live `world`'s cloth, and of
+        the `recentring_push` if the cloth has slid off-centre.
 
         `fit(start, end)` says what the robot would really run: the same end, a nearer one (the
         push shortened to the reach), or None (refused). Candidates are fitted before the lookahead,
         so the push simulated is the push sent; refused ones make room for the next proposal.
-        If none can, and the cloth has slid off-centre, it drags the cloth back (`recentring_push`).
-        Raises TargetRefused if that cannot be fitted either."""
+        Raises TargetRefused if none can be fitted."""
         with world.lock:
             state, vertices = world.get_state(), world.cloth_vertices()
         pushes: list[tuple[np.ndarray, np.ndarray]] = []
@@ -111,11 +119,11 @@ class MeshOracle:
                 pushes.append((start, np.asarray(fitted, float)))
             if len(pushes) == self.candidates:
                 break
+        recentre = self.recentring_push(vertices)
+        fitted = None if recentre is None else fit(*recentre)
+        if recentre is not None and fitted is not None:
+            pushes.append((recentre[0], np.asarray(fitted, float)))
         if not pushes:
-            recentre = self.recentring_push(vertices)
-            fitted = None if recentre is None else fit(*recentre)
-            if recentre is None or fitted is None:
-                raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
-            return recentre[0], np.asarray(fitted, float)
+            raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
         scores = [self.score(state, s, e) for s, e in pushes]
         return pushes[int(np.argmax(scores))]
