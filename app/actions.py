@@ -8,6 +8,7 @@ who chose the pixels.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,11 @@ import numpy as np
 from perception.errors import MwordError
 from robot.geometry import TableGeometry, pixels_to_plane
 from robot.protocols import Frame, Push
+from robot.workspace import longest_allowed_push
+
+# A push the workspace or reach check refuses is shortened to the longest allowed one, down to
+# this fraction of the stretch distance (1.0: never shorten).
+MIN_PUSH_FRACTION = 0.5
 
 
 class ActionError(MwordError, ValueError):
@@ -84,3 +90,17 @@ def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> Push:
     if not np.isfinite(distance) or distance < 1e-6:
         raise ActionError("the two pixels land on the same point of the table: give a direction")
     return Push.of((float(start[0]), float(start[1]), table.finger_center_z), delta / distance, distance)
+
+
+def executable_push(
+    action: PixelAction,
+    frame: Frame,
+    table: TableGeometry,
+    check: Callable[[Push], object],
+    min_fraction: float = MIN_PUSH_FRACTION,
+) -> Push:
+    """The push the robot runs for `action`: mapped onto the cloth top (`to_world`), then shortened
+    to the longest one `check` allows (`longest_allowed_push`). The engine executes exactly this,
+    and the oracle plans with it, so a planned push is the push sent. Raises ActionError or
+    robot.protocols.TargetRefused."""
+    return longest_allowed_push(check, to_world(action, frame, table), min_fraction)

@@ -21,9 +21,8 @@ from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
 from robot.protocols import Camera, Push, PushReport, RobotFault, TargetRefused
 from robot.rig import Rig
-from robot.workspace import longest_allowed_push
 
-from .actions import ActionError, PixelAction, to_world
+from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push
 from .policies import Observation, Policy
 from .session import SessionWriter, StepRecord, new_session_id, now_iso
 
@@ -51,9 +50,7 @@ class StopRule:
 class TrialConfig:
     mword: MwordConfig = MwordConfig()
     stop: StopRule = StopRule()
-    # A push the workspace or reach check refuses is shortened to the longest allowed one, down to
-    # this fraction of the stretch distance (1.0: never shorten).
-    min_push_fraction: float = 0.5
+    min_push_fraction: float = MIN_PUSH_FRACTION  # shortest a refused push may be shortened to
 
     @property
     def stretch_px(self) -> float:
@@ -285,8 +282,13 @@ class TrialEngine:
                     f"this plan was made on camera frame {action.frame_index}, the cloth has "
                     f"changed since (frame {observation.frame.index}): plan again"
                 )
-            requested = to_world(action, observation.frame, self.rig.table)
-            world = longest_allowed_push(self.rig.robot.check_push, requested, self.config.min_push_fraction)
+            world = executable_push(
+                action,
+                observation.frame,
+                self.rig.table,
+                self.rig.robot.check_push,
+                self.config.min_push_fraction,
+            )
             started = now_iso()
             try:
                 report = self.rig.robot.push(world)

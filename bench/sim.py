@@ -26,7 +26,7 @@ choose_gl_backend()  # before mujoco is imported: it reads MUJOCO_GL once
 
 import mujoco
 
-from app.actions import PixelAction, to_world
+from app.actions import PixelAction, executable_push
 from perception import analyze
 from robot.protocols import TargetRefused
 from robot.sim import SimWorld
@@ -34,7 +34,7 @@ from robot.sim.camera import SimCamera
 from robot.sim.oracle import MeshOracle
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import build_task
-from robot.workspace import Workspace, longest_allowed_push
+from robot.workspace import Workspace
 
 
 def timed(function) -> float:
@@ -96,8 +96,9 @@ def main() -> None:
             continue
         try:
             action = PixelAction(result.operation_point, result.stretch_end, "mword")
-            requested = to_world(action, frame, config.table)  # as the engine maps mWORD's pixels
-            report = robot.push(longest_allowed_push(robot.check_push, requested))  # as the engine does
+            report = robot.push(
+                executable_push(action, frame, config.table, robot.check_push)
+            )  # as the engine
         except TargetRefused as refusal:
             print(f"  step {step}: refused ({refusal})")
             continue

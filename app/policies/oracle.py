@@ -13,11 +13,10 @@ import numpy as np
 
 from perception.errors import ConfigError
 from robot.geometry import project_points
-from robot.protocols import Frame, Push, TargetRefused
+from robot.protocols import Frame, TargetRefused
 from robot.rig import Rig
-from robot.workspace import longest_allowed_push
 
-from ..actions import ActionError, PixelAction, check_on_image
+from ..actions import ActionError, PixelAction, executable_push
 from .base import Observation, PolicyContext
 
 
@@ -37,19 +36,14 @@ class OraclePolicy:
 
     def _fit(self, start: np.ndarray, end: np.ndarray, frame: Frame) -> np.ndarray | None:
         """Where the robot would really end this push, or None if the engine would refuse it: the
-        engine maps the push from `frame`'s pixels (an operation point off the image is refused;
-        the mesh reaches where the camera does not once the cloth slides to the edge of the view),
-        then shortens it to the reach (`longest_allowed_push`)."""
+        engine's own `executable_push` on the push as pixels on `frame` (an operation point off the
+        image is refused, and the mesh reaches where the camera does not once the cloth slides to the
+        edge of the view; a push beyond the reach is shortened)."""
         try:
-            check_on_image(self._action(start, end, frame), frame.intrinsics.width, frame.intrinsics.height)
-        except ActionError:
-            return None
-        delta = np.asarray(end, float) - np.asarray(start, float)
-        point = (float(start[0]), float(start[1]), self.rig.table.finger_center_z)
-        requested = Push.of(point, delta, float(np.linalg.norm(delta)))
-        try:
-            push = longest_allowed_push(self.rig.robot.check_push, requested)
-        except TargetRefused:
+            push = executable_push(
+                self._action(start, end, frame), frame, self.rig.table, self.rig.robot.check_push
+            )
+        except (ActionError, TargetRefused):
             return None
         return np.asarray(push.end[:2], float)
 

@@ -120,8 +120,7 @@ class MeshOracle:
             if len(pushes) == self.candidates:
                 break
         recentre = self.recentring_push(vertices)
-        fitted = None if recentre is None else fit(*recentre)
-        if recentre is not None and fitted is not None:
+        if recentre is not None and (fitted := fit(*recentre)) is not None:
             pushes.append((recentre[0], np.asarray(fitted, float)))
         if not pushes:
             raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
