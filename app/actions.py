@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -30,13 +29,15 @@ class ActionError(MwordError, ValueError):
 
 @dataclass(frozen=True)
 class PixelAction:
-    """Press at `start` and drag to `end`, both (u, v) pixels; `source` names who decided, and
-    `frame_index` the camera frame it was planned on (the engine refuses it once the frame changed)."""
+    """Press at `start` and drag to `end`, both (u, v) pixels; `source` names who decided,
+    `frame_index` the camera frame it was planned on (the engine refuses it once the frame changed)
+    and `tries` how many proposals the policy drew before this one passed the safety checks."""
 
     start: tuple[float, float]
     end: tuple[float, float]
     source: str
     frame_index: int | None = None
+    tries: int = 1
 
     @classmethod
     def from_clicks(
@@ -61,14 +62,6 @@ class PixelAction:
     @property
     def length_px(self) -> float:
         return float(np.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "start": list(self.start),
-            "end": list(self.end),
-            "source": self.source,
-            "frame_index": self.frame_index,
-        }
 
 
 def check_on_image(action: PixelAction, width: int, height: int) -> None:

@@ -20,6 +20,7 @@ from robot.calibration import (
     save_calibration,
 )
 from robot.geometry import CameraIntrinsics, make_pose
+from robot.image_files import write_image
 from robot.protocols import Camera
 
 
@@ -56,10 +57,7 @@ def capture_views(
         frame = camera.read()
         actual = robot.base_T_tool()
         name = f"view_{number:02d}.png"
-        ok, encoded = cv2.imencode(".png", frame.image)
-        if not ok:
-            raise CalibrationError(f"view {number}: the camera frame cannot be encoded as PNG")
-        encoded.tofile(folder / name)  # any path, unlike cv2.imwrite
+        write_image(folder / name, frame.image)
         images.append(frame.image)
         poses.append(actual)
         index.append({"image": name, "base_T_tool": actual.tolist()})

@@ -75,7 +75,7 @@ def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from robot.live import LiveCamera
+    from robot.live import with_live_camera
     from robot.rig import RigRequest, open_rig
 
     from .console import Console, access_token
@@ -85,14 +85,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     token = access_token(args.host, args.allow_remote)
     check_port_free(args.host, args.port)  # before building the world, not after
     request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
-    rig = open_rig(request, lambda line: print(line, file=sys.stderr))
-    rig.camera = LiveCamera(rig.camera)
+    rig, live = with_live_camera(open_rig(request, lambda line: print(line, file=sys.stderr)))
     engine = TrialEngine(rig, sessions_root=Path(args.sessions))
     try:
         if rig.tasks is not None:
             rig.tasks.load(args.task, args.seed)
         engine.observe()
-        console = Console(rig, engine, args.host, args.port, args.task, args.seed, token=token)
+        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token)
     except BaseException:
         engine.close()
         rig.close()

@@ -1,21 +1,24 @@
-"""The trial engine: observe → analyze → decide → act → log → stop rule.
+"""The trial engine: observe → analyze → decide → act → record → stop rule.
 
 The console and the headless runner drive this same object, so a trial means the same thing in
-both. It is thread-safe: one action at a time (a second one while the robot moves is refused, not
-queued), a plan made on an older camera frame is refused rather than replayed, and every completed
-step is on disk before `execute` returns. Starting a trial is all-or-nothing: the previous trial is
-closed first, and a start that fails leaves no trial open (so nothing can be logged into a trial
-whose world was reset under it).
+both (docs/ARCHITECTURE.md, "The trial engine"). It is thread-safe and has the one busy gate of the
+product: one action at a time (a second one while the robot moves is refused, not queued); a caller
+that must claim the gate before its work starts on another thread (the console's worker) holds a
+`Ticket` and passes it in. A plan made on an older camera frame is refused rather than replayed,
+and every completed step is on disk before `execute` returns. Starting a trial is all-or-nothing:
+the previous trial is closed first, and a start that fails leaves no trial open and no folder.
+How a trial ended is a `StopCode` with a sentence for people (`app.records.Stop`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+
+import msgspec
 
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
@@ -24,7 +27,30 @@ from robot.rig import Rig
 
 from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push
 from .policies import Observation, Policy
-from .session import SessionWriter, StepRecord, new_session_id, now_iso
+from .records import (
+    FORMAT_VERSION,
+    CameraRecord,
+    IntrinsicsRecord,
+    MetrePush,
+    MwordSummary,
+    Outcome,
+    PixelPush,
+    PushRecord,
+    RobotReport,
+    SessionHeader,
+    StepRecord,
+    Stop,
+    StopCode,
+    StopRuleRecord,
+    TrialConfigRecord,
+    TrialLabels,
+)
+from .session import RecordError, SessionWriter, new_session_id, now_iso
+
+# The thesis's stop rule (Qiu 2022, the experiment workflow): stop once relative coverage exceeds
+# 0.99, or after 8 steps. Every default in the product reads these two names.
+THESIS_TARGET_RC = 0.99
+THESIS_MAX_STEPS = 8
 
 
 class EngineBusy(MwordError, RuntimeError):
@@ -33,17 +59,22 @@ class EngineBusy(MwordError, RuntimeError):
 
 @dataclass(frozen=True)
 class StopRule:
-    """The thesis's stop criterion: relative coverage above 0.99, or the step budget spent."""
+    """The thesis's stop criterion: relative coverage above the target, or the step budget spent."""
 
-    target_relative_coverage: float = 0.99
-    max_steps: int = 8
+    target_relative_coverage: float = THESIS_TARGET_RC
+    max_steps: int = THESIS_MAX_STEPS
 
-    def reason(self, steps: int, relative_coverage: float | None) -> str | None:
+    def stop(self, steps: int, relative_coverage: float | None) -> Stop | None:
         if relative_coverage is not None and relative_coverage > self.target_relative_coverage:
-            return f"flat: relative coverage {relative_coverage:.3f} > {self.target_relative_coverage}"
+            return Stop(
+                StopCode.FLAT, f"relative coverage {relative_coverage:.3f} > {self.target_relative_coverage}"
+            )
         if steps >= self.max_steps:
-            return f"step limit: {steps} of {self.max_steps} steps taken"
+            return Stop(StopCode.STEP_LIMIT, f"{steps} of {self.max_steps} steps taken")
         return None
+
+    def to_record(self) -> StopRuleRecord:
+        return StopRuleRecord(self.target_relative_coverage, self.max_steps)
 
 
 @dataclass(frozen=True)
@@ -57,6 +88,9 @@ class TrialConfig:
         """The fixed stretch distance the human's clicks share with mWORD."""
         return self.mword.stretch.fixed_px
 
+    def to_record(self) -> TrialConfigRecord:
+        return TrialConfigRecord(self.mword.to_dict(), self.stop.to_record(), self.min_push_fraction)
+
 
 @dataclass
 class TrialState:
@@ -64,27 +98,73 @@ class TrialState:
     task: str | None
     seed: int | None
     folder: Path
+    config: TrialConfig
     coverages: list[float] = field(default_factory=list)
     actors: list[str] = field(default_factory=list)
-    stop_reason: str | None = None
+    stop: Stop | None = None
 
     @property
     def steps(self) -> int:
         return len(self.coverages) - 1
 
 
-def mword_summary(result: MwordResult | None) -> dict[str, Any] | None:
+@dataclass(frozen=True)
+class TrialSnapshot:
+    """A running or stopped trial as it was at one instant, for pages that render it."""
+
+    policy: str
+    task: str | None
+    seed: int | None
+    folder: Path
+    config: TrialConfig
+    coverages: tuple[float, ...]
+    relative: tuple[float, ...]  # rC per step (0 where no reference was captured)
+    actors: tuple[str, ...]
+    stop: Stop | None
+
+    @property
+    def steps(self) -> int:
+        return len(self.coverages) - 1
+
+
+@dataclass(frozen=True)
+class EngineSnapshot:
+    trial: TrialSnapshot | None
+    config: TrialConfig  # the running trial's, else the engine's default
+    reference_coverage: float | None
+    busy: str | None  # what holds the gate, if anything
+    last: Observation | None
+
+
+def mword_summary(result: MwordResult | None) -> MwordSummary | None:
     if result is None:
         return None
-    return {
-        "center_block": list(result.center_block),
-        "stretch_direction": list(result.stretch_direction),
-        "operation_point": None if result.operation_point is None else list(result.operation_point),
-        "stretch_end": None if result.stretch_end is None else list(result.stretch_end),
-        "operation_rule": result.operation_rule,
-        "max_magnitude": float(result.magnitude.max()),
-        "com": list(result.com),
-    }
+    return MwordSummary(
+        center_block=(int(result.center_block[0]), int(result.center_block[1])),
+        stretch_direction=(float(result.stretch_direction[0]), float(result.stretch_direction[1])),
+        operation_point=None if result.operation_point is None else _pixel(result.operation_point),
+        stretch_end=None if result.stretch_end is None else _pixel(result.stretch_end),
+        operation_rule=result.operation_rule,
+        max_magnitude=float(result.magnitude.max()),
+        com=_pixel(result.com),
+    )
+
+
+def _pixel(point: tuple[float, float]) -> tuple[float, float]:
+    return (float(point[0]), float(point[1]))
+
+
+def push_record(action: PixelAction, world: Push | None) -> PushRecord:
+    metres = None
+    if world is not None:
+        metres = MetrePush(world.point, world.direction, world.distance, world.requested_distance)
+    return PushRecord(
+        PixelPush(action.start, action.end, action.source, action.frame_index), metres, action.tries
+    )
+
+
+def robot_report(report: PushReport) -> RobotReport:
+    return RobotReport(report.message, report.duration_s, report.sim_time_s, report.start, report.end)
 
 
 def normalized_improvement(coverage: float, initial: float, reference: float) -> float | None:
@@ -92,21 +172,97 @@ def normalized_improvement(coverage: float, initial: float, reference: float) ->
     return (coverage - initial) / (reference - initial) if reference - initial > 1e-9 else None
 
 
+class Ticket:
+    """Proof that its holder claimed the engine's busy gate."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+
+
+class BusyGate:
+    """The one "is the robot busy?" of the product. `claim` never waits: a second action while one
+    runs is refused, not queued."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._ticket: Ticket | None = None
+
+    def claim(self, what: str) -> Ticket:
+        if not self._lock.acquire(blocking=False):
+            holder = self._ticket.what if self._ticket is not None else "another action"
+            raise EngineBusy(f"the robot is busy ({holder}): wait for it to finish")
+        self._ticket = Ticket(what)
+        return self._ticket
+
+    def release(self, ticket: Ticket) -> None:
+        if ticket is not self._ticket:
+            raise RuntimeError("releasing a busy-gate ticket that is not the current one")
+        self._ticket = None
+        self._lock.release()
+
+    @contextmanager
+    def held(self, what: str, ticket: Ticket | None) -> Iterator[None]:
+        """Run under `ticket` if the caller holds the gate, else claim it for the duration."""
+        if ticket is not None:
+            if ticket is not self._ticket:
+                raise RuntimeError("this busy-gate ticket was already released")
+            yield
+            return
+        own = self.claim(what)
+        try:
+            yield
+        finally:
+            self.release(own)
+
+    @property
+    def what(self) -> str | None:
+        ticket = self._ticket
+        return None if ticket is None else ticket.what
+
+
 class TrialEngine:
     def __init__(
         self, rig: Rig, config: TrialConfig = TrialConfig(), sessions_root: Path = Path("sessions")
     ) -> None:
-        self.rig, self.config, self.sessions_root = rig, config, Path(sessions_root)
+        self.rig, self.default_config, self.sessions_root = rig, config, Path(sessions_root)
         self.reference_coverage: float | None = None
         self.trial: TrialState | None = None
         self.last: Observation | None = None
+        self.gate = BusyGate()
         self._writer: SessionWriter | None = None
-        self._action_lock = threading.Lock()
         self._state_lock = threading.RLock()
 
     @property
     def camera(self) -> Camera:
         return self.rig.camera
+
+    @property
+    def config(self) -> TrialConfig:
+        """The running trial's settings (fixed at its start), else the engine's default."""
+        trial = self.trial
+        return trial.config if trial is not None else self.default_config
+
+    @property
+    def busy(self) -> bool:
+        return self.gate.what is not None
+
+    def snapshot(self) -> EngineSnapshot:
+        with self._state_lock:
+            trial = self.trial
+            view = None
+            if trial is not None:
+                view = TrialSnapshot(
+                    trial.policy,
+                    trial.task,
+                    trial.seed,
+                    trial.folder,
+                    trial.config,
+                    tuple(trial.coverages),
+                    tuple(self.relative(c) or 0.0 for c in trial.coverages),
+                    tuple(trial.actors),
+                    trial.stop,
+                )
+            return EngineSnapshot(view, self.config, self.reference_coverage, self.gate.what, self.last)
 
     # --- observing ---------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -123,9 +279,9 @@ class TrialEngine:
     def relative(self, coverage: float) -> float | None:
         return None if not self.reference_coverage else coverage / self.reference_coverage
 
-    def capture_reference(self) -> float:
+    def capture_reference(self, ticket: Ticket | None = None) -> float:
         """Measure the flat cloth (the thesis's IC). In sim the flat cloth is loaded first."""
-        with self._claim():
+        with self.gate.held("capturing the flat reference", ticket):
             return self._capture_reference()
 
     def _capture_reference(self) -> float:
@@ -139,9 +295,6 @@ class TrialEngine:
             self._writer.update_header(reference_coverage=self.reference_coverage)
         return self.reference_coverage
 
-    def _claim(self) -> _Claim:
-        return _Claim(self._action_lock)
-
     # --- trials ------------------------------------------------------------------------------
     def start_trial(
         self,
@@ -151,12 +304,17 @@ class TrialEngine:
         out: Path | None = None,
         pair_id: str | None = None,
         pair_arm: int | None = None,
+        config: TrialConfig | None = None,
+        labels: TrialLabels = TrialLabels(),
+        ticket: Ticket | None = None,
     ) -> TrialState:
-        """Begin a session: (sim) measure the flat reference and load the task; record step 0."""
-        with self._claim():
+        """Begin a session: (sim) measure the flat reference and load the task; record step 0.
+        `config` (default: the engine's) holds for the whole trial."""
+        with self.gate.held("starting a trial", ticket):
             if self.rig.robot.estopped():
                 raise ActionError("the e-stop is engaged: release it before starting a trial")
-            self._end_trial("ended: a new trial was started")
+            self._end_trial(Stop(StopCode.NEW_TRIAL, "a new trial was started"))
+            config = config or self.default_config
             if self.rig.tasks is not None:
                 if task is None or seed is None:
                     raise ActionError("a simulated trial needs a task and a seed")
@@ -167,35 +325,41 @@ class TrialEngine:
                     "capture the flat reference first: flatten the cloth by hand, then 'Capture flat'"
                 )
             folder = Path(out) if out is not None else self.sessions_root / new_session_id(policy)
-            writer = SessionWriter(
-                folder,
-                {
-                    "backend": self.rig.name,
-                    "camera": {"intrinsics": self.rig.camera.intrinsics.to_dict()},
-                    "policy": policy,
-                    "task": task,
-                    "seed": seed,
-                    "config": {
-                        "mword": self.config.mword.to_dict(),
-                        "stop": dataclasses.asdict(self.config.stop),
-                        "min_push_fraction": self.config.min_push_fraction,
-                    },
-                    "reference_coverage": self.reference_coverage,
-                    "pair_id": pair_id,
-                    "pair_arm": pair_arm,
-                },
+            intrinsics = self.rig.camera.intrinsics
+            header = SessionHeader(
+                format_version=FORMAT_VERSION,
+                id=folder.name,
+                created=now_iso(),
+                backend=self.rig.name,
+                camera=CameraRecord(
+                    IntrinsicsRecord(
+                        intrinsics.width,
+                        intrinsics.height,
+                        intrinsics.fx,
+                        intrinsics.fy,
+                        intrinsics.cx,
+                        intrinsics.cy,
+                        [float(v) for v in intrinsics.distortion],
+                    )
+                ),
+                policy=policy,
+                task=task,
+                seed=seed,
+                config=config.to_record(),
+                reference_coverage=self.reference_coverage,
+                pair_id=pair_id,
+                pair_arm=pair_arm,
+                **msgspec.structs.asdict(labels),
             )
+            writer = SessionWriter(folder, header)
+            trial = TrialState(policy, task, seed, folder, config)
             try:
-                observation = self.observe()
-                trial = TrialState(policy, task, seed, folder)
-                self._writer = writer
                 with self._state_lock:
-                    self.trial = trial
-                self._record(observation, started=now_iso(), action=None, world=None, report=None)
+                    self.trial, self._writer = trial, writer
+                self._record(self.observe(), started=now_iso(), action=None, world=None, report=None)
             except BaseException:
                 with self._state_lock:
-                    self.trial = None
-                self._writer = None
+                    self.trial, self._writer = None, None
                 writer.discard()
                 raise
             return trial
@@ -209,12 +373,15 @@ class TrialEngine:
         report: PushReport | None,
         fault: str | None = None,
     ) -> StepRecord:
-        assert self.trial is not None and self._writer is not None
-        step = len(self.trial.coverages)
+        """Write one step (all-or-nothing, `SessionWriter`), then apply the stop rule. Raises
+        RecordError when the step could not be written: nothing of it is on disk."""
+        trial, writer = self.trial, self._writer
+        assert trial is not None and writer is not None
+        step = len(trial.coverages)
         coverage = observation.coverage
-        initial = self.trial.coverages[0] if self.trial.coverages else coverage
+        initial = trial.coverages[0] if trial.coverages else coverage
         try:
-            frame, frame_error = self._writer.write_frame(step, observation.frame.image), None
+            frame, frame_error = writer.write_frame(step, observation.frame.image), None
         except OSError as error:  # the push has happened: record the step without its picture
             frame, frame_error = None, f"frame not written: {error}"
         record = StepRecord(
@@ -225,18 +392,8 @@ class TrialEngine:
             coverage=coverage,
             relative_coverage=self.relative(coverage),
             normalized_improvement=normalized_improvement(coverage, initial, self.reference_coverage or 0.0),
-            action=None
-            if action is None
-            else {"pixels": action.to_dict(), "metres": world.to_dict() if world else None},
-            robot=None
-            if report is None
-            else {
-                "message": report.message,
-                "duration_s": report.duration_s,
-                "sim_time_s": report.sim_time_s,
-                "start": list(report.start),
-                "end": list(report.end),
-            },
+            action=None if action is None else push_record(action, world),
+            robot=None if report is None else robot_report(report),
             fault=fault,
             problem=observation.problem,
             estopped=report is not None and report.stopped,
@@ -244,18 +401,27 @@ class TrialEngine:
             frame=frame,
             frame_error=frame_error,
         )
-        self._writer.append_step(record)
+        try:
+            writer.append_step(record)
+        except RecordError:
+            if frame is not None:
+                writer.remove_frame(frame)  # a picture of a step that is not on record is no record
+            raise
         with self._state_lock:
-            self.trial.coverages.append(coverage)
-            if action is not None and action.source not in self.trial.actors:
-                self.trial.actors.append(action.source)
-                self._writer.update_header(actors=list(self.trial.actors))
+            trial.coverages.append(coverage)
+            new_actor = action is not None and action.source not in trial.actors
+            if action is not None and new_actor:
+                trial.actors.append(action.source)
             if record.estopped:
-                self.trial.stop_reason = "e-stop: the push was interrupted; start a new trial"
+                trial.stop = Stop(StopCode.ESTOP, "the e-stop interrupted the push; start a new trial")
+            elif fault is not None:
+                trial.stop = Stop(StopCode.FAULT, f"the robot faulted: {fault}")
             else:
-                self.trial.stop_reason = self.config.stop.reason(self.trial.steps, self.relative(coverage))
-        if self.trial.stop_reason is not None:
-            self._writer.finish(self.outcome())
+                trial.stop = trial.config.stop.stop(trial.steps, self.relative(coverage))
+        if new_actor:
+            writer.update_header(actors=list(trial.actors))
+        if trial.stop is not None:
+            writer.finish(self.outcome())
         return record
 
     # --- acting --------------------------------------------------------------------------------
@@ -265,17 +431,17 @@ class TrialEngine:
             raise ActionError(f"no proposal: {observation.problem}")
         return policy.decide(observation)
 
-    def execute(self, action: PixelAction) -> StepRecord:
+    def execute(self, action: PixelAction, ticket: Ticket | None = None) -> StepRecord:
         """Send one action to the robot and record the step. Raises ActionError, EngineBusy,
-        robot.protocols.TargetRefused (nothing moved, nothing recorded) or RobotFault (the step
-        is recorded with the fault before the error is raised)."""
-        if not self._action_lock.acquire(blocking=False):
-            raise EngineBusy("the robot is moving: wait for the current step to finish")
-        try:
-            if self.trial is None:
+        robot.protocols.TargetRefused (nothing moved, nothing recorded), RobotFault (the step is
+        recorded with the fault and the trial stopped before the error is raised) or RecordError
+        (the push happened but could not be recorded: the trial is stopped)."""
+        with self.gate.held("pushing", ticket):
+            trial = self.trial
+            if trial is None:
                 raise ActionError("no trial is running: start one first")
-            if self.trial.stop_reason:
-                raise ActionError(f"the trial has stopped ({self.trial.stop_reason}); start a new one")
+            if trial.stop is not None:
+                raise ActionError(f"the trial has stopped ({trial.stop}); start a new one")
             observation = self.last or self.observe()
             if action.frame_index is not None and action.frame_index != observation.frame.index:
                 raise ActionError(
@@ -287,97 +453,114 @@ class TrialEngine:
                 observation.frame,
                 self.rig.table,
                 self.rig.robot.check_push,
-                self.config.min_push_fraction,
+                trial.config.min_push_fraction,
             )
             started = now_iso()
             try:
                 report = self.rig.robot.push(world)
             except RobotFault as fault:
-                self._record(self.observe(), started, action, world, None, fault=str(fault))
+                self._record_after_push(self.observe(), started, action, world, None, str(fault))
                 raise
-            return self._record(self.observe(), started, action, world, report)
-        finally:
-            self._action_lock.release()
+            return self._record_after_push(self.observe(), started, action, world, report)
+
+    def _record_after_push(
+        self,
+        observation: Observation,
+        started: str,
+        action: PixelAction,
+        world: Push,
+        report: PushReport | None,
+        fault: str | None = None,
+    ) -> StepRecord:
+        """The robot has moved: a step that cannot be written stops the trial (no more motion while
+        nothing can be recorded) and says exactly what happened."""
+        try:
+            return self._record(observation, started, action, world, report, fault)
+        except RecordError as error:
+            detail = f"the push happened; it could not be recorded ({error}) — the trial is stopped"
+            self.stop_trial(StopCode.FAULT, detail)
+            raise RecordError(detail) from None
 
     def run_policy(
         self,
         policy: Policy,
         should_continue: Callable[[], bool] = lambda: True,
         on_step: Callable[[StepRecord], None] | None = None,
-    ) -> str:
-        """Let a policy act until the stop rule (or `should_continue` says no). Returns why it stopped.
+        ticket: Ticket | None = None,
+    ) -> Stop | None:
+        """Let a policy act until the stop rule (or `should_continue` says no). Returns how the
+        trial stopped, or None when `should_continue` ended the run with the trial still open.
 
-        A proposal the safety checks refuse, or none at all, ends the trial: a deterministic policy
-        would only propose the same refused push again.
+        A proposal the safety checks refuse, or none at all, ends the trial as `refused`: the policy
+        has already tried its alternatives (see app.policies) before proposing; a robot fault ends
+        it as `fault`.
         """
-        while self.trial is not None and self.trial.stop_reason is None and should_continue():
+        while self.trial is not None and self.trial.stop is None and should_continue():
             try:
-                record = self.execute(self.propose(policy))
+                record = self.execute(self.propose(policy), ticket)
             except (TargetRefused, ActionError) as error:
-                self.stop_trial(f"{policy.name} could not act: {error}")
+                self.stop_trial(StopCode.REFUSED, f"{policy.name} could not act: {error}")
                 break
+            except RobotFault:
+                break  # recorded, and the trial stopped as `fault`, by execute
             if on_step is not None:
                 on_step(record)
-        if self.trial is None:
-            return "no trial"
-        return self.trial.stop_reason or "stopped by the operator"
+        return None if self.trial is None else self.trial.stop
 
-    def stop_trial(self, reason: str) -> None:
-        """End the running trial with `reason` (recorded in the session's outcome)."""
+    def stop_trial(self, code: StopCode, detail: str) -> None:
+        """End the running trial (recorded in the session's outcome)."""
         with self._state_lock:
-            if self.trial is None or self.trial.stop_reason is not None:
+            trial = self.trial
+            if trial is None or trial.stop is not None:
                 return
-            self.trial.stop_reason = reason
+            trial.stop = Stop(code, detail)
         if self._writer is not None:
-            self._writer.finish(self.outcome())
+            try:
+                self._writer.finish(self.outcome())
+            except RecordError:
+                pass  # the session stays readable without its outcome: a reader sees it was cut off
 
-    @property
-    def busy(self) -> bool:
-        return self._action_lock.locked()
-
-    def summary(self) -> dict[str, Any]:
-        assert self.trial is not None
-        return {"session": str(self.trial.folder), **self.outcome()}
-
-    def outcome(self) -> dict[str, Any]:
-        """What session.json's `outcome` holds (DESIGN.md contract 4)."""
-        assert self.trial is not None
-        coverages, reference = self.trial.coverages, self.reference_coverage or 0.0
+    def summary(self) -> dict[str, object]:
+        """`mword trial`'s last stdout line (docs/ARCHITECTURE.md, "Commands")."""
+        outcome = self.outcome()
         return {
-            "stop_reason": self.trial.stop_reason,
-            "steps": self.trial.steps,
-            "reference_coverage": self.reference_coverage,
-            "initial_coverage": coverages[0],
-            "final_coverage": coverages[-1],
-            "relative_coverage": self.relative(coverages[-1]),
-            "normalized_improvement": normalized_improvement(coverages[-1], coverages[0], reference),
-            "actors": list(self.trial.actors),
-            "ended": now_iso(),
+            "session": str(self.trial.folder if self.trial else ""),
+            "stop": str(outcome.stop.code),
+            "stop_detail": outcome.stop.detail,
+            "steps": outcome.steps,
+            "reference_coverage": outcome.reference_coverage,
+            "initial_coverage": outcome.initial_coverage,
+            "final_coverage": outcome.final_coverage,
+            "relative_coverage": outcome.relative_coverage,
+            "normalized_improvement": outcome.normalized_improvement,
+            "actors": outcome.actors,
         }
 
-    def _end_trial(self, reason: str) -> None:
+    def outcome(self) -> Outcome:
+        """What session.json's `outcome` holds once the trial has stopped (or is being closed)."""
+        trial = self.trial
+        assert trial is not None and self.reference_coverage is not None
+        coverages, reference = trial.coverages, self.reference_coverage
+        return Outcome(
+            stop=trial.stop or Stop(StopCode.CLOSED, "the trial was still running"),
+            steps=trial.steps,
+            reference_coverage=reference,
+            initial_coverage=coverages[0],
+            final_coverage=coverages[-1],
+            relative_coverage=coverages[-1] / reference,
+            normalized_improvement=normalized_improvement(coverages[-1], coverages[0], reference),
+            actors=list(trial.actors),
+            ended=now_iso(),
+        )
+
+    def _end_trial(self, stop: Stop) -> None:
         if self.trial is not None:
-            self.stop_trial(reason)
+            self.stop_trial(stop.code, stop.detail)
         if self._writer is not None:
             self._writer.close()
-            self._writer = None
         with self._state_lock:
-            self.trial = None
+            self.trial, self._writer = None, None
 
     def close(self) -> None:
-        """Close the session; a trial still running is recorded as ended by the operator."""
-        self._end_trial("stopped by the operator before the stop rule")
-
-
-class _Claim:
-    """The action lock taken without waiting: a second action while one runs is refused, not queued."""
-
-    def __init__(self, lock: threading.Lock) -> None:
-        self.lock = lock
-
-    def __enter__(self) -> None:
-        if not self.lock.acquire(blocking=False):
-            raise EngineBusy("the robot is moving: wait for the current step to finish")
-
-    def __exit__(self, *exc: object) -> None:
-        self.lock.release()
+        """Close the session; a trial still running is recorded as `closed`."""
+        self._end_trial(Stop(StopCode.CLOSED, "the console or runner closed before the stop rule"))

@@ -11,7 +11,8 @@ import secrets
 from dataclasses import dataclass, field
 
 from .actions import ActionError
-from .engine import TrialEngine
+from .engine import TrialConfig, TrialEngine
+from .records import Stop
 
 
 @dataclass
@@ -20,7 +21,7 @@ class ArmResult:
     session: str
     coverages: list[float]
     relative: list[float]
-    stop_reason: str | None
+    stop: Stop | None
 
     @property
     def steps(self) -> int:
@@ -47,19 +48,19 @@ class TrialPair:
                 session=str(trial.folder),
                 coverages=list(trial.coverages),
                 relative=[self.engine.relative(c) or 0.0 for c in trial.coverages],
-                stop_reason=trial.stop_reason,
+                stop=trial.stop,
             )
         )
         self.running = None
 
-    def next_arm(self) -> str | None:
-        """End the running arm (if any) and start the next one; None when both are done."""
+    def next_arm(self, config: TrialConfig | None = None) -> str | None:
+        """End the running arm (if any) and start the next one with `config`; None when both are done."""
         self._collect()
         index = len(self.arms)
         if index >= len(self.actors):
             return None
         self.engine.start_trial(
-            self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1
+            self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1, config=config
         )
         self.running = index
         return self.actors[index]

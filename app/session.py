@@ -1,95 +1,66 @@
-"""Session folders (DESIGN.md contract 4): session.json + steps.jsonl + frames/.
+"""Session folders on disk: session.json + steps.jsonl + frames/ (docs/ARCHITECTURE.md, "The
+session record"; the schema is `app.records`).
 
-Every step is appended to steps.jsonl and fsync'd before the call returns, and its frame is
-written first, so a crash loses at most the step in flight; a frame that cannot be written does not
-lose the step (the push has happened): the step is recorded with the error instead. session.json
-is rewritten atomically (temp file + rename) when its header changes, and at the end with the
-trial's outcome. `StepRecord` is the one schema for a step: the engine writes it, replay and bench
-read it, and readers accept sessions written before a field existed.
+Every write is all-or-nothing, because a lab must be able to trust what a session says happened:
+- a step is one `write` of its whole line on an append-only descriptor, then fsync; if that fails
+  (disk full, file-size limit) the file is cut back to its last complete line and `RecordError` is
+  raised, so a step is never half on disk, never renumbered and never written twice;
+- a frame is created exclusively (a step's picture is never overwritten);
+- session.json is rewritten through a temporary file and a rename; a failed rewrite removes the
+  temporary file and leaves the previous header in place;
+- a writer that fails while creating its folder removes what it created.
+Reading is strict: a field of the wrong type or out of range is one `SessionError` naming the file
+and the field; a partial session opens up to its last complete step.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import json
-import math
 import os
 import secrets
+import shutil
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import cv2
 import msgspec
 import numpy as np
 
 from perception.errors import MwordError
+from robot.image_files import encode_image
 
-FORMAT_VERSION = 1
+from .records import (
+    READABLE_VERSIONS,
+    Outcome,
+    SessionHeader,
+    StepRecord,
+    upgrade_v1_header,
+)
+
 HEADER = "session.json"
 STEPS = "steps.jsonl"
 FRAMES = "frames"
 
 
+def _plain_number(value: Any) -> Any:
+    """numpy scalars (what perception and geometry compute) as the Python numbers JSON holds."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise NotImplementedError(f"{type(value).__name__} cannot be stored in a session record")
+
+
+_ENCODER = msgspec.json.Encoder(enc_hook=_plain_number)
+
+
 class SessionError(MwordError, ValueError):
-    """A folder that is not a readable session; the message names the file (and line)."""
+    """A folder that is not a readable session; the message names the file (and line or field)."""
 
 
-@dataclass(frozen=True)
-class StepRecord:
-    """One line of steps.jsonl. Step 0 is the initial observation (`policy` "observation", no action).
-
-    `policy` is who acted in this step (a trial may switch actor); `action` holds the push in pixels
-    and in metres (`distance` below `requested_distance` when it was shortened); `estopped` marks a
-    push the e-stop interrupted; `fault` the robot's message when motion failed.
-    """
-
-    step: int
-    coverage: float
-    relative_coverage: float | None
-    policy: str = "observation"
-    started: str = ""
-    ended: str = ""
-    normalized_improvement: float | None = None
-    action: dict[str, Any] | None = None
-    robot: dict[str, Any] | None = None
-    fault: str | None = None
-    problem: str | None = None
-    estopped: bool = False
-    mword: dict[str, Any] | None = None
-    frame: str | None = None
-    frame_error: str | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: Any, where: str) -> StepRecord:
-        """A stored step; keys this version does not know are ignored (a newer writer's)."""
-        if not isinstance(data, dict):
-            raise SessionError(f"{where}: a step must be a JSON object")
-        missing = [key for key in REQUIRED_STEP if key not in data]
-        if missing:
-            raise SessionError(
-                f"{where}: a step needs {', '.join(REQUIRED_STEP)} (missing {', '.join(missing)})"
-            )
-        known = {f.name for f in dataclasses.fields(cls)}
-        try:
-            return msgspec.convert({k: v for k, v in data.items() if k in known}, cls, strict=False)
-        except msgspec.ValidationError as error:
-            raise SessionError(f"{where}: {error}") from None
-
-    @property
-    def pixels(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
-        """The push's (start, end) in pixels, if this step acted."""
-        if not self.action or not self.action.get("pixels"):
-            return None
-        pixels = self.action["pixels"]
-        return (float(pixels["start"][0]), float(pixels["start"][1])), (
-            float(pixels["end"][0]),
-            float(pixels["end"][1]),
-        )
+class RecordError(MwordError, OSError):
+    """Something that happened could not be written down (disk full, file-size limit); the session
+    on disk is still consistent up to its last complete record."""
 
 
 def now_iso() -> str:
@@ -101,71 +72,109 @@ def new_session_id(prefix: str) -> str:
     return f"{stamp}-{prefix}-{secrets.token_hex(2)}"
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def _write_atomic(path: Path, data: bytes) -> None:
     temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "w", encoding="utf-8") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    temporary.replace(path)
+    try:
+        with open(temporary, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        temporary.replace(path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+        raise
+
+
+def _encode_header(header: SessionHeader) -> bytes:
+    return msgspec.json.format(_ENCODER.encode(header), indent=2)
 
 
 class SessionWriter:
-    """Creates the folder and appends steps; `header` is the session.json content."""
+    """Creates the folder, appends steps and frames, rewrites the header; see the module docstring."""
 
-    def __init__(self, folder: Path, header: dict[str, Any]) -> None:
+    def __init__(self, folder: Path, header: SessionHeader) -> None:
         self.folder = Path(folder)
         if (self.folder / STEPS).exists():
             raise SessionError(f"{self.folder} already holds a session; choose another --out folder")
-        (self.folder / FRAMES).mkdir(parents=True, exist_ok=True)
-        self.header = {
-            "format_version": FORMAT_VERSION,
-            "id": self.folder.name,
-            "created": now_iso(),
-            **header,
-        }
-        _write_atomic(self.folder / HEADER, json.dumps(self.header, indent=2))
-        self._steps = open(self.folder / STEPS, "a", encoding="utf-8")
+        created = not self.folder.exists()
+        self.header = header
+        try:
+            (self.folder / FRAMES).mkdir(parents=True, exist_ok=True)
+            _write_atomic(self.folder / HEADER, _encode_header(header))
+            self._steps = os.open(self.folder / STEPS, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        except OSError as error:
+            if created:
+                shutil.rmtree(self.folder, ignore_errors=True)
+            raise RecordError(
+                f"could not create the session in {self.folder}: {error.strerror or error}"
+            ) from None
+        self._good_size = 0  # bytes of complete lines in steps.jsonl
 
     def update_header(self, **changes: Any) -> None:
-        self.header.update(changes)
-        _write_atomic(self.folder / HEADER, json.dumps(self.header, indent=2))
+        """Rewrite session.json with `changes`; the in-memory header changes only once it is on disk."""
+        header = msgspec.structs.replace(self.header, **changes)
+        try:
+            _write_atomic(self.folder / HEADER, _encode_header(header))
+        except OSError as error:
+            raise RecordError(f"could not rewrite {HEADER}: {error.strerror or error}") from None
+        self.header = header
 
     def write_frame(self, step: int, image: np.ndarray) -> str:
-        """Encode in memory and write bytes: cv2.imwrite cannot take every path (non-UTF-8 ones crash it)."""
+        """The step's frame as a JPEG; a file already there is an error, never overwritten."""
         relative = f"{FRAMES}/{step:04d}.jpg"
-        ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
-        if not ok:
-            raise OSError(f"could not encode frame {step} as JPEG")
-        (self.folder / relative).write_bytes(encoded.tobytes())
+        data = encode_image(image, ".jpg", relative, quality=90)
+        path = self.folder / relative
+        try:
+            with open(path, "xb") as handle:
+                handle.write(data)
+        except FileExistsError:
+            raise OSError(f"{relative} already exists; a frame is never overwritten") from None
+        except OSError:
+            with contextlib.suppress(OSError):
+                path.unlink()
+            raise
         return relative
 
-    def append_step(self, record: StepRecord) -> None:
-        self._steps.write(json.dumps(record.to_dict(), allow_nan=False) + "\n")
-        self._steps.flush()
-        os.fsync(self._steps.fileno())
+    def remove_frame(self, relative: str) -> None:
+        with contextlib.suppress(OSError):
+            (self.folder / relative).unlink()
 
-    def finish(self, outcome: dict[str, Any]) -> None:
-        """The header rewritten (atomically) with how the trial ended; a reader that finds no
-        `outcome` knows the session was cut off."""
+    def append_step(self, record: StepRecord) -> None:
+        line = _ENCODER.encode(record) + b"\n"
+        try:
+            written = os.write(self._steps, line)
+            if written != len(line):
+                raise OSError(f"only {written} of {len(line)} bytes were written")
+            os.fsync(self._steps)
+        except OSError as error:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._steps, self._good_size)
+            raise RecordError(
+                f"step {record.step} could not be recorded: {error.strerror or error}"
+            ) from None
+        self._good_size += len(line)
+
+    def finish(self, outcome: Outcome) -> None:
+        """The header rewritten with how the trial ended; a reader that finds no `outcome` knows
+        the session was cut off."""
         self.update_header(outcome=outcome)
 
     def close(self) -> None:
-        if not self._steps.closed:
-            self._steps.close()
+        if self._steps >= 0:
+            os.close(self._steps)
+            self._steps = -1
 
     def discard(self) -> None:
         """Remove a session that never recorded a step (its trial failed to start)."""
         self.close()
-        for path in sorted(self.folder.rglob("*"), reverse=True):
-            path.rmdir() if path.is_dir() else path.unlink()
-        self.folder.rmdir()
+        shutil.rmtree(self.folder, ignore_errors=True)
 
 
 @dataclass
 class Session:
     folder: Path
-    header: dict[str, Any]
+    header: SessionHeader
     steps: list[StepRecord] = field(default_factory=list)
     truncated: bool = False  # the last line was cut off (crash mid-write) and was skipped
 
@@ -185,58 +194,81 @@ class Session:
         return [s.coverage for s in self.steps]
 
     @property
-    def outcome(self) -> dict[str, Any] | None:
-        """How the trial ended (None: cut off, or written before outcomes were recorded)."""
-        outcome = self.header.get("outcome")
-        return outcome if isinstance(outcome, dict) else None
-
-
-REQUIRED_HEADER = ("format_version", "id", "policy", "reference_coverage")
-REQUIRED_STEP = ("step", "coverage", "relative_coverage")
+    def outcome(self) -> Outcome | None:
+        """How the trial ended (None: cut off, or still running)."""
+        return self.header.outcome
 
 
 def _refuse_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number a session may hold")
 
 
+def _parse(data: bytes, where: str) -> Any:
+    """Bytes → JSON values: UTF-8, no NaN or Infinity, not absurdly deep."""
+    try:
+        return json.loads(data.decode("utf-8"), parse_constant=_refuse_constant)
+    except UnicodeDecodeError as error:
+        raise SessionError(f"{where}: not UTF-8 text ({error.reason} at byte {error.start})") from None
+    except json.JSONDecodeError as error:
+        raise SessionError(f"{where}: not valid JSON ({error.msg})") from None
+    except ValueError as error:
+        raise SessionError(f"{where}: {error}") from None
+    except RecursionError:
+        raise SessionError(f"{where}: nested too deeply to be a session record") from None
+
+
+def _convert(raw: Any, where: str, type: Any) -> Any:
+    """JSON values → the record `type`, strictly: the error names the field (`$.outcome.steps`)."""
+    try:
+        return msgspec.convert(raw, type, strict=True)
+    except msgspec.ValidationError as error:
+        raise SessionError(f"{where}: {error}") from None
+    except RecursionError:
+        raise SessionError(f"{where}: nested too deeply to be a session record") from None
+
+
+def read_header(path: Path) -> SessionHeader:
+    """session.json of any readable format version, as format 2."""
+    if path.is_dir():
+        raise SessionError(f"{path}: is a folder, not a {HEADER} file")
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise SessionError(f"{path}: cannot be read ({error.strerror or error})") from None
+    raw = _parse(data, str(path))
+    if not isinstance(raw, dict):
+        raise SessionError(f"{path}: a session header must be a JSON object")
+    version = raw.get("format_version")
+    if version not in READABLE_VERSIONS or isinstance(version, bool):
+        readable = " or ".join(str(v) for v in READABLE_VERSIONS)
+        raise SessionError(f"{path}: format_version {version!r} is not one this version reads ({readable})")
+    if version == 1:
+        raw = upgrade_v1_header(raw)
+    return _convert(raw, str(path), SessionHeader)
+
+
 def load_session(folder: str | Path) -> Session:
     """Read a session folder; a partial session opens up to its last complete step."""
     folder = Path(folder)
+    if not folder.exists():
+        raise SessionError(f"{folder}: no such folder — not a session folder")
+    if not folder.is_dir():
+        raise SessionError(f"{folder}: is a file, not a session folder (one holds {HEADER})")
     header_path = folder / HEADER
-    if not header_path.is_file():
+    if not header_path.exists():
         raise SessionError(f"{folder}: no {HEADER} here — not a session folder")
-    try:
-        header = json.loads(header_path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
-    except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as error:
-        raise SessionError(f"{header_path}: not valid JSON ({error})") from None
-    if not isinstance(header, dict) or any(key not in header for key in REQUIRED_HEADER):
-        raise SessionError(f"{header_path}: missing fields, need {', '.join(REQUIRED_HEADER)}")
-    if header["format_version"] != FORMAT_VERSION:
-        raise SessionError(
-            f"{header_path}: format_version {header['format_version']} is not supported "
-            f"(this is {FORMAT_VERSION})"
-        )
-    session = Session(folder, header)
+    session = Session(folder, read_header(header_path))
     steps_path = folder / STEPS
     if not steps_path.is_file():
         return session
     try:
-        lines = steps_path.read_text(encoding="utf-8").split("\n")
-    except UnicodeDecodeError as error:
-        raise SessionError(f"{steps_path}: not UTF-8 text ({error.reason} at byte {error.start})") from None
+        lines = steps_path.read_bytes().split(b"\n")
+    except OSError as error:
+        raise SessionError(f"{steps_path}: cannot be read ({error.strerror or error})") from None
     complete, tail = lines[:-1], lines[-1]  # text after the last newline was never finished
     session.truncated = bool(tail.strip())
     for number, line in enumerate(complete, start=1):
-        if not line.strip():
-            continue
-        try:
-            step = json.loads(line, parse_constant=_refuse_constant)
-        except json.JSONDecodeError as error:
-            raise SessionError(f"{steps_path}:{number}: not valid JSON ({error.msg})") from None
-        except ValueError as error:
-            raise SessionError(f"{steps_path}:{number}: {error}") from None
-        record = StepRecord.from_dict(step, f"{steps_path}:{number}")
-        if not math.isfinite(record.coverage):
-            raise SessionError(f"{steps_path}:{number}: coverage must be a finite number")
-        session.steps.append(record)
+        if line.strip():
+            where = f"{steps_path}:{number}"
+            session.steps.append(_convert(_parse(line, where), where, StepRecord))
     return session

@@ -39,7 +39,7 @@ from app.console import Console
 from app.console.headless import CHROMIUM, FLAGS, pixel_to_page, wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine, TrialState
 from robot.folder_camera import FolderCamera, FolderCameraConfig
-from robot.live import LiveCamera
+from robot.live import LiveCamera, with_live_camera
 from robot.protocols import Push, TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
@@ -140,7 +140,7 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
         )
         trial = engine.trial
         assert trial is not None
-        if trial.stop_reason:
+        if trial.stop is not None:
             break
         steps = trial.steps
         box = page.get_by_role("button", name="Execute").bounding_box()
@@ -158,12 +158,20 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
     return to_moving, to_status
 
 
-def measure(backend: Rig, sessions: Path, seconds: float, clicks: int, moving_world: bool, pushes: int = 0):
+def measure(
+    backend: Rig,
+    live: LiveCamera,
+    sessions: Path,
+    seconds: float,
+    clicks: int,
+    moving_world: bool,
+    pushes: int = 0,
+):
     engine = TrialEngine(backend, TrialConfig(stop=StopRule(max_steps=10_000)), sessions)
     if backend.tasks is None:
         engine.capture_reference()  # a recorded camera: its first frame stands in for the flat cloth
     engine.start_trial("human", "easy" if backend.tasks else None, 0 if backend.tasks else None)
-    console = Console(backend, engine, "127.0.0.1", 0, "easy", 0, actor="human")
+    console = Console(engine, live, "127.0.0.1", 0, "easy", 0, actor="human")
     feedback: tuple[list[float], list[float]] = ([], [])
     moving = threading.Event()
     moving.set()
@@ -224,18 +232,20 @@ def main() -> None:
         frames.mkdir()
         record_frames(frames, 60)
         sim = open_sim_rig()
-        recorded = Rig(
-            "recorded", LiveCamera(FolderCamera(frames, FolderCameraConfig(fps=30))), sim.robot, sim.table
+        recorded, recorded_live = with_live_camera(
+            Rig("recorded", FolderCamera(frames, FolderCameraConfig(fps=30)), sim.robot, sim.table)
         )
         rows.append(
-            ("recorded 30 fps camera", *measure(recorded, Path(temporary), args.seconds, args.clicks, False))
+            (
+                "recorded 30 fps camera",
+                *measure(recorded, recorded_live, Path(temporary), args.seconds, args.clicks, False),
+            )
         )
-        live = open_sim_rig()
-        live.camera = LiveCamera(live.camera)
+        live_sim, live = with_live_camera(open_sim_rig())
         rows.append(
             (
                 "live sim (physics + render)",
-                *measure(live, Path(temporary), args.seconds, args.clicks, True, args.pushes),
+                *measure(live_sim, live, Path(temporary), args.seconds, args.clicks, True, args.pushes),
             )
         )
     print(

@@ -67,13 +67,16 @@ def read_image(path: str | Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarra
     return image
 
 
-def encode_image(image: np.ndarray, suffix: str, where: str) -> bytes:
+def encode_image(image: np.ndarray, suffix: str, where: str, quality: int | None = None) -> bytes:
+    """The image as the bytes of a `suffix` file; `quality` is JPEG's (0–100), for frames and pages."""
     if suffix.lower() not in WRITABLE_SUFFIXES:
         raise ImageFileError(
             f"{where}: cannot write a {suffix or 'suffix-less'} image; end the name with "
             f"{', '.join(WRITABLE_SUFFIXES)}"
         )
-    ok, encoded = cv2.imencode(suffix, image)
+    jpeg = suffix.lower() in (".jpg", ".jpeg")
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if jpeg and quality is not None else []
+    ok, encoded = cv2.imencode(suffix, image, params)
     if not ok:
         raise ImageFileError(f"{where}: could not encode the image as {suffix}")
     return encoded.tobytes()

@@ -8,11 +8,13 @@ the call, so the engine never measures coverage on a picture taken before the pu
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
 from .geometry import CameraIntrinsics
 from .protocols import Camera, DeviceUnavailable, Frame
+from .rig import Rig
 
 
 class LiveCamera:
@@ -70,3 +72,10 @@ class LiveCamera:
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=5)
+
+
+def with_live_camera(rig: Rig, fps: float = 30.0) -> tuple[Rig, LiveCamera]:
+    """The rig with its camera read through one `LiveCamera` (closing the rig closes both), and that
+    live camera, for the console's view: the engine and the view then share one stream."""
+    live = LiveCamera(rig.camera, fps)
+    return dataclasses.replace(rig, camera=live), live

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -115,14 +115,6 @@ class Push:
     def shortened(self, distance: float) -> Push:
         """The same push dragged only `distance` metres; the requested distance is kept."""
         return dataclasses.replace(self, distance=distance)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "point": list(self.point),
-            "direction": list(self.direction),
-            "distance": self.distance,
-            "requested_distance": self.requested_distance,
-        }
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from app.console import Console
 from app.engine import StopRule, TrialConfig, TrialEngine
-from robot.live import LiveCamera
+from robot.live import with_live_camera
 from robot.sim.rig import open_sim_rig
 
 
@@ -17,13 +17,12 @@ from robot.sim.rig import open_sim_rig
 def sim_console(sessions: Path, actor: str, max_steps: int) -> Iterator[Console]:
     """A console on the simulated world, on a free port, with easy seed 0 loaded (the state most
     tests build, so it is cached once per run)."""
-    rig = open_sim_rig()
-    rig.camera = LiveCamera(rig.camera)
+    rig, live = with_live_camera(open_sim_rig())
     engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=max_steps)), sessions)
     assert rig.tasks is not None
     rig.tasks.load("easy", 0)
     engine.observe()
-    console = Console(rig, engine, "127.0.0.1", 0, "easy", 0, actor=actor)
+    console = Console(engine, live, "127.0.0.1", 0, "easy", 0, actor=actor)
     try:
         yield console
     finally:

@@ -19,6 +19,7 @@ from app.evaluation.bench import BenchPlan, resume, run_bench
 from app.evaluation.results import TrialResult, is_complete, read_result
 from app.evaluation.runners import LocalRunner
 from app.evaluation.trials import TrialSpec
+from app.records import Stop, StopCode
 from app.session import SessionError, load_session
 from perception.errors import ConfigError
 from robot.sim.rig import open_sim_rig
@@ -81,7 +82,7 @@ def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the
         ("console", "human"),
     }
     for row in rows:
-        assert 0 < float(row["relative_coverage"]) < 1.2 and row["stop_reason"]
+        assert 0 < float(row["relative_coverage"]) < 1.2 and row["stop_reason"] in set(StopCode)
         assert len(row["coverages"].split()) == int(row["steps"]) + 1
         assert len(load_session(row["session"]).steps) == int(row["steps"]) + 1
     table = (out / "results.md").read_text()
@@ -186,7 +187,7 @@ def flaky_trial(spec: TrialSpec) -> TrialResult:
         0.3 / 0.33,
         0.625,
         None,
-        "step limit: 1 of 1 steps taken",
+        Stop(StopCode.STEP_LIMIT, "1 of 1 steps taken"),
         "bench",
         None,
         None,
@@ -225,7 +226,8 @@ def test_bad_bench_and_trial_arguments_are_one_line_errors(argv, message, capsys
     assert not (tmp_path / "out").exists()
 
 
-def write_session(folder: Path, coverages, outcome=None, max_steps=8, seed=3):
+def write_session(folder: Path, coverages, stop_reason=None, max_steps=8, seed=3):
+    """A format-1 session as that version's engine wrote it (the outcome in full, or none)."""
     folder.mkdir(parents=True)
     header = {
         "format_version": 1,
@@ -236,8 +238,18 @@ def write_session(folder: Path, coverages, outcome=None, max_steps=8, seed=3):
         "reference_coverage": 0.4,
         "config": {"stop": {"target_relative_coverage": 0.99, "max_steps": max_steps}},
     }
-    if outcome is not None:
-        header["outcome"] = outcome
+    if stop_reason is not None:
+        header["outcome"] = {
+            "stop_reason": stop_reason,
+            "steps": len(coverages) - 1,
+            "reference_coverage": 0.4,
+            "initial_coverage": coverages[0],
+            "final_coverage": coverages[-1],
+            "relative_coverage": coverages[-1] / 0.4,
+            "normalized_improvement": None,
+            "actors": ["mword"],
+            "ended": "2026-12-01T10:00:00.000+00:00",
+        }
     (folder / "session.json").write_text(json.dumps(header))
     steps = [
         {"step": k, "coverage": c, "relative_coverage": c / 0.4, "frame": f"frames/{k:04d}.jpg"}
@@ -247,16 +259,19 @@ def write_session(folder: Path, coverages, outcome=None, max_steps=8, seed=3):
 
 
 def test_a_session_is_complete_by_its_outcome_or_else_by_its_stop_rule(tmp_path):
-    refused = {"stop_reason": "mword could not act: the push leaves the workspace", "steps": 2}
-    write_session(tmp_path / "refused", [0.3, 0.32, 0.35], outcome=refused)
+    refused = "mword could not act: the push leaves the workspace"
+    write_session(tmp_path / "refused", [0.3, 0.32, 0.35], stop_reason=refused)
     write_session(tmp_path / "old-limit", [0.3, 0.32, 0.35], max_steps=2)  # older session, no outcome
     write_session(tmp_path / "old-flat", [0.3, 0.397])
     write_session(tmp_path / "torn", [0.3, 0.32])
     result = read_result(tmp_path / "refused", "bench")
     assert result.refused and result.reached_step is None and result.steps == 2
-    assert read_result(tmp_path / "old-limit", "bench").stop_reason == "step limit: 2 of 2 steps taken"
+    assert result.stop == Stop(StopCode.REFUSED, refused)
+    assert read_result(tmp_path / "old-limit", "bench").stop == Stop(
+        StopCode.STEP_LIMIT, "2 of 2 steps taken"
+    )
     flat = read_result(tmp_path / "old-flat", "bench")
-    assert flat.stop_reason.startswith("flat: relative coverage 0.993") and flat.reached_step == 1
+    assert flat.stop.code is StopCode.FLAT and flat.reached_step == 1
     assert [
         is_complete(load_session(tmp_path / n)) for n in ("refused", "old-limit", "old-flat", "torn")
     ] == [True, True, True, False]

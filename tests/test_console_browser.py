@@ -239,7 +239,7 @@ def test_mword_auto_run_runs_to_the_stop_rule_and_the_plot_counts_steps(browser,
         and page.get_by_role("button", name=START).is_disabled()
     )
     wait_for(
-        lambda: console.engine.trial.stop_reason is not None and not console.worker.slot.busy,
+        lambda: console.engine.trial.stop is not None and not console.worker.slot.busy,
         timeout=60,
         what="the stop rule",
     )
@@ -273,4 +273,4 @@ def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
     at_loss = console.engine.trial.steps
     wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the push in flight to end")
     assert console.engine.trial.steps <= at_loss + 1  # only the push already under way finished
-    assert console.engine.trial.stop_reason is None  # it did not run on to the stop rule
+    assert console.engine.trial.stop is None  # it did not run on to the stop rule

@@ -18,6 +18,7 @@ from app.console.settings import TrialSettings
 from app.console.status import StatusFacts, banner, strip
 from app.console.worker import Worker
 from app.engine import EngineBusy
+from app.records import Stop, StopCode
 from perception.errors import ConfigError
 from perception.overlay import HEATMAP_FULL_SCALE, heatmap_image
 
@@ -34,7 +35,7 @@ def facts(**changes):
         max_steps=8,
         relative=0.84,
         target=0.99,
-        stop_reason=None,
+        stop=None,
         estop=False,
         stage="first",
         message=None,
@@ -51,8 +52,11 @@ def test_the_strip_says_step_of_budget_rc_to_target_and_moving_time():
 def test_the_stop_reason_is_one_short_line():
     text = strip(
         facts(
-            stop_reason="mword could not act: the push would leave the workspace at (0.71, 0.12) "
-            "by 0.030 m, the limit is 0.68 m along x"
+            stop=Stop(
+                StopCode.REFUSED,
+                "mword could not act: the push would leave the workspace at (0.71, 0.12) "
+                "by 0.030 m, the limit is 0.68 m along x",
+            )
         )
     )
     stopped = [line for line in text.split("\n") if "Stopped" in line]
@@ -185,8 +189,8 @@ def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
         second = engine.trial.folder
         engine.close()
     headers = [load_session(folder).header for folder in (first, second)]
-    assert headers[0]["pair_id"] == headers[1]["pair_id"] == pair.pair_id
-    assert [h["pair_arm"] for h in headers] == [1, 2]
+    assert headers[0].pair_id == headers[1].pair_id == pair.pair_id
+    assert [h.pair_arm for h in headers] == [1, 2]
 
 
 def test_serve_refuses_a_remote_host_without_the_flag(capsys):

@@ -9,7 +9,8 @@ import pytest
 from app.actions import ActionError, PixelAction
 from app.engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, available_policies, make_policy
-from app.session import FORMAT_VERSION, SessionError, load_session
+from app.records import FORMAT_VERSION, StopCode
+from app.session import SessionError, load_session
 from perception.errors import ConfigError
 from robot.geometry import project_points
 from robot.protocols import TargetRefused
@@ -44,10 +45,10 @@ def test_a_trial_records_step_zero_then_each_action(engine, tmp_path):
     trial = engine.start_trial("mword", "easy", 0)
     assert trial.folder.parent == tmp_path
     session = load_session(trial.folder)
-    assert session.header["format_version"] == FORMAT_VERSION
-    assert session.header["task"] == "easy" and session.header["seed"] == 0
-    assert session.header["reference_coverage"] == pytest.approx(engine.reference_coverage)
-    assert session.header["camera"]["intrinsics"]["width"] == 720
+    assert session.header.format_version == FORMAT_VERSION == 2
+    assert session.header.task == "easy" and session.header.seed == 0
+    assert session.header.reference_coverage == pytest.approx(engine.reference_coverage)
+    assert session.header.camera.intrinsics.width == 720
     assert len(session.steps) == 1 and session.steps[0].action is None and session.outcome is None
     action = engine.propose(policy(engine, "mword"))
     record = engine.execute(action)
@@ -55,30 +56,29 @@ def test_a_trial_records_step_zero_then_each_action(engine, tmp_path):
     assert [s.step for s in session.steps] == [0, 1]
     step = session.steps[1]
     assert step == record and step.policy == "mword" and not step.estopped
-    assert step.action["pixels"]["start"] == list(action.start)
-    metres = step.action["metres"]
-    assert metres["distance"] == pytest.approx(0.087, abs=0.01)
+    assert step.action.pixels.start == action.start
+    metres = step.action.metres
+    assert metres.distance == pytest.approx(0.087, abs=0.01) and not step.action.shortened
     assert step.relative_coverage == pytest.approx(step.coverage / engine.reference_coverage)
     assert session.frame_path(step).is_file()
-    assert step.mword["operation_point"] is not None
-    assert session.header["actors"] == ["mword"]
+    assert step.mword.operation_point is not None
+    assert session.header.actors == ["mword"]
 
 
 def test_the_stop_rule_ends_a_policy_run(engine):
-    engine.config = TrialConfig(stop=StopRule(max_steps=2))
-    engine.start_trial("random", "easy", 1)
-    reason = engine.run_policy(policy(engine, "random", seed=1))
+    engine.start_trial("random", "easy", 1, config=TrialConfig(stop=StopRule(max_steps=2)))
+    stop = engine.run_policy(policy(engine, "random", seed=1))
     assert engine.trial.steps <= 2
-    assert "step limit" in reason or "could not act" in reason
+    assert stop.code in (StopCode.STEP_LIMIT, StopCode.FLAT, StopCode.REFUSED)
     with pytest.raises(ActionError, match="stopped"):
         engine.execute(PixelAction((360, 360), (400, 360), "human"))
 
 
 def test_stop_rule_thresholds():
     rule = StopRule(0.99, 8)
-    assert rule.reason(3, 0.995).startswith("flat")
-    assert rule.reason(8, 0.5).startswith("step limit")
-    assert rule.reason(3, 0.99) is None
+    assert rule.stop(3, 0.995).code is StopCode.FLAT
+    assert rule.stop(8, 0.5).code is StopCode.STEP_LIMIT
+    assert rule.stop(3, 0.99) is None
 
 
 def test_bad_actions_are_refused_and_nothing_is_logged(engine):
@@ -110,26 +110,28 @@ def test_a_push_leaving_the_reach_is_shortened_to_its_edge_or_refused_if_configu
         np.array([[0.31, 0.0, table.cloth_top_z], [0.21, 0.0, table.cloth_top_z]]),
     )
     toward_the_base = PixelAction(tuple(start), tuple(end), "human")  # 0.10 m, the reach ends at x ≈ 0.25
-    engine.config = dataclasses.replace(engine.config, min_push_fraction=1.0)
+    trial.config = dataclasses.replace(trial.config, min_push_fraction=1.0)
     with pytest.raises(TargetRefused, match="out of the Panda's reach"):
         engine.execute(toward_the_base)
-    engine.config = dataclasses.replace(engine.config, min_push_fraction=0.5)
+    trial.config = dataclasses.replace(trial.config, min_push_fraction=0.5)
     record = engine.execute(toward_the_base)
-    metres = record.action["metres"]
-    assert metres["requested_distance"] == pytest.approx(0.10, abs=0.002)
-    assert metres["distance"] == pytest.approx(0.06, abs=0.003)
-    assert record.robot["end"][0] >= 0.25 and metres["point"][2] == pytest.approx(finger_z)
-    assert load_session(trial.folder).steps[-1].action["metres"] == metres
+    metres = record.action.metres
+    assert metres.requested_distance == pytest.approx(0.10, abs=0.002)
+    assert metres.distance == pytest.approx(0.06, abs=0.003) and record.action.shortened
+    assert record.robot.end[0] >= 0.25 and metres.point[2] == pytest.approx(finger_z)
+    assert load_session(trial.folder).steps[-1].action.metres == metres
 
 
 def test_a_second_action_while_moving_is_refused(engine):
     engine.start_trial("mword", "easy", 0)
-    engine._action_lock.acquire()
+    ticket = engine.gate.claim("pushing")
     try:
-        with pytest.raises(EngineBusy, match="moving"):
+        with pytest.raises(EngineBusy, match="busy \\(pushing\\)"):
             engine.execute(PixelAction((360, 360), (400, 360), "human"))
+        with pytest.raises(EngineBusy):
+            engine.start_trial("mword", "easy", 0)
     finally:
-        engine._action_lock.release()
+        engine.gate.release(ticket)
 
 
 def test_partial_and_corrupt_sessions(engine, tmp_path):
@@ -201,23 +203,20 @@ def test_a_failed_start_leaves_no_trial_open(engine, tmp_path):
     with pytest.raises(ActionError, match="no trial is running"):
         engine.execute(PixelAction((360, 360), (400, 360), "human"))
     outcome = load_session(first.folder).outcome
-    assert outcome is not None and outcome["stop_reason"] == "ended: a new trial was started"
+    assert outcome is not None and outcome.stop.code is StopCode.NEW_TRIAL
 
 
 def test_the_outcome_is_written_at_the_stop_rule_and_on_close(engine):
-    engine.config = TrialConfig(stop=StopRule(max_steps=1))
-    trial = engine.start_trial("random", "easy", 0)
+    trial = engine.start_trial("random", "easy", 0, config=TrialConfig(stop=StopRule(max_steps=1)))
     engine.run_policy(policy(engine, "random", seed=0))
     outcome = load_session(trial.folder).outcome
-    assert outcome["steps"] == 1 and outcome["stop_reason"].startswith(
-        ("step limit", "flat", "random could not")
-    )
-    assert outcome["final_coverage"] == load_session(trial.folder).coverages[-1]
-    engine.config = TrialConfig()
+    assert outcome.steps == 1
+    assert outcome.stop.code in (StopCode.STEP_LIMIT, StopCode.FLAT, StopCode.REFUSED)
+    assert outcome.final_coverage == load_session(trial.folder).coverages[-1]
     open_trial = engine.start_trial("human", "easy", 0)
     assert load_session(open_trial.folder).outcome is None
     engine.close()
-    assert load_session(open_trial.folder).outcome["stop_reason"].startswith("stopped by the operator")
+    assert load_session(open_trial.folder).outcome.stop.code is StopCode.CLOSED
 
 
 def test_a_push_the_e_stop_interrupts_is_flagged_and_ends_the_trial(engine):
@@ -229,10 +228,10 @@ def test_a_push_the_e_stop_interrupts_is_flagged_and_ends_the_trial(engine):
     stopper.start()
     record = engine.execute(action)
     stopper.join()
-    assert record.estopped and record.robot["message"].startswith("stopped")
-    assert engine.trial.stop_reason.startswith("e-stop")
+    assert record.estopped and record.robot.message.startswith("stopped")
+    assert engine.trial.stop.code is StopCode.ESTOP
     session = load_session(trial.folder)
-    assert session.steps[-1].estopped and session.outcome["stop_reason"].startswith("e-stop")
+    assert session.steps[-1].estopped and session.outcome.stop.code is StopCode.ESTOP
 
 
 def test_a_step_whose_frame_cannot_be_written_is_still_recorded(engine):

@@ -16,6 +16,7 @@ from panda_py import controllers
 
 from app.actions import PixelAction
 from app.engine import StopRule, TrialConfig, TrialEngine
+from app.records import StopCode
 from app.session import load_session
 from perception.errors import ConfigError
 from robot.folder_camera import FolderCamera
@@ -408,21 +409,22 @@ def test_the_engine_records_a_normal_step_and_a_fault_step_on_the_franka(franka_
         engine.execute(action)
     steps = load_session(engine.trial.folder).steps
     pushed, faulted = steps[1], steps[2]
-    assert pushed.robot["message"] == "pushed" and pushed.fault is None and not pushed.estopped
-    assert pushed.action["metres"]["distance"] == pytest.approx(0.06, abs=1e-3)
-    assert pushed.robot["end"][0] == pytest.approx(0.56, abs=0.005)
+    assert pushed.robot.message == "pushed" and pushed.fault is None and not pushed.estopped
+    assert pushed.action.metres.distance == pytest.approx(0.06, abs=1e-3)
+    assert pushed.robot.end[0] == pytest.approx(0.56, abs=0.005)
     assert faulted.robot is None and "control loop stopped" in faulted.fault
-    assert faulted.action["metres"]["point"][:2] == pytest.approx([0.5, 0.0], abs=1e-3)
+    assert faulted.action.metres.point[:2] == pytest.approx([0.5, 0.0], abs=1e-3)
+    assert load_session(engine.trial.folder).outcome.stop.code is StopCode.FAULT
 
 
 def test_an_e_stopped_step_is_recorded_with_where_the_finger_stopped(franka_engine):
     engine, robot, panda, action = franka_engine
     panda.at_tick[1200] = robot.stop
     record = engine.execute(action)
-    assert record.estopped and "e-stop" in record.robot["message"]
+    assert record.estopped and "e-stop" in record.robot.message
     stopped_at = panda.get_position() - [0, 0, CONFIG.finger_length]
-    assert record.robot["end"] == pytest.approx(stopped_at.tolist())
-    assert 0.5 < record.robot["end"][0] < 0.55  # mid-drag, not the planned 0.56
-    assert load_session(engine.trial.folder).steps[-1].robot["end"] == record.robot["end"]
+    assert record.robot.end == pytest.approx(stopped_at.tolist())
+    assert 0.5 < record.robot.end[0] < 0.55  # mid-drag, not the planned 0.56
+    assert load_session(engine.trial.folder).steps[-1].robot.end == record.robot.end
     with pytest.raises(TargetRefused, match="e-stop"):  # the robot refuses until the e-stop is released
         robot.check_push(Push.of((0.5, 0.0, REST_Z), (1.0, 0.0), 0.05))

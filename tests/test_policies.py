@@ -32,10 +32,10 @@ def test_the_oracles_pixels_map_back_onto_the_push_it_planned(tmp_path):
         start, end = pixels_to_plane(
             frame.intrinsics, frame.base_T_cam, np.array([action.start, action.end]), rig.table.cloth_top_z
         )
-        push = engine.execute(action).action["metres"]
-        assert push["distance"] == pytest.approx(push["requested_distance"])  # only whole pushes are planned
-        assert np.allclose(push["point"][:2], start[:2], atol=1e-6)
-        assert np.linalg.norm(end[:2] - start[:2]) == pytest.approx(push["distance"], abs=1e-6)
+        push = engine.execute(action).action.metres
+        assert push.distance == pytest.approx(push.requested_distance)  # only whole pushes are planned
+        assert np.allclose(push.point[:2], start[:2], atol=1e-6)
+        assert np.linalg.norm(end[:2] - start[:2]) == pytest.approx(push.distance, abs=1e-6)
         engine.close()
 
 

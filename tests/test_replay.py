@@ -61,7 +61,7 @@ def test_each_step_shows_its_frame_the_action_taken_and_the_actor(sessions):
     first = render_step(session, 0, session_config(session))
     assert "step 0 of 2" in first.text and "next: mword push" in first.text
     last = render_step(session, 2, session_config(session))
-    assert f"end: {session.outcome['stop_reason']}" in last.text  # the stop reason from the outcome
+    assert f"end: {session.outcome.stop}" in last.text  # the stop from the outcome
     red = (first.image[..., 2] > 200) & (first.image[..., 1] < 60) & (first.image[..., 0] < 60)
     assert red.sum() > 200  # mWORD's push drawn in red (and its name)
 

@@ -10,11 +10,12 @@ from app.evaluation.analysis import compare, human_pairs
 from app.evaluation.report import BenchReport, FailedTrial, Skipped, write_reports
 from app.evaluation.results import TrialResult
 from app.evaluation.stats import mean_ci, paired_difference, success_rate, time_to_criterion
+from app.records import Stop, StopCode
 
 REFERENCE = 0.33
 
 
-def trial(policy, task, seed, rc_per_step, source="bench", stop="step limit", pair=None, session=None):
+def trial(policy, task, seed, rc_per_step, source="bench", stop=StopCode.STEP_LIMIT, pair=None, session=None):
     coverages = tuple(REFERENCE * rc for rc in rc_per_step)
     reached = next((k for k, rc in enumerate(rc_per_step) if rc > 0.99), None)
     return TrialResult(
@@ -28,7 +29,7 @@ def trial(policy, task, seed, rc_per_step, source="bench", stop="step limit", pa
         relative_coverage=coverages[-1] / REFERENCE,
         normalized_improvement=(coverages[-1] - coverages[0]) / (REFERENCE - coverages[0]),
         reached_step=reached,
-        stop_reason=stop,
+        stop=Stop(stop),
         source=source,
         pair_id=pair,
         pair_arm=None if pair is None else 1,
@@ -99,7 +100,7 @@ def synthetic_bench():
                     task,
                     seed,
                     [start, (start + mword) / 2, mword],
-                    stop="mword could not act: refused" if seed == 4 else "step limit",
+                    stop=StopCode.REFUSED if seed == 4 else StopCode.STEP_LIMIT,
                 )
             )
     return results

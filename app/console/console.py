@@ -18,7 +18,6 @@ import viser
 
 from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable
-from robot.rig import Rig
 
 from ..actions import ActionError
 from ..engine import EngineBusy, TrialEngine
@@ -39,8 +38,8 @@ log = logging.getLogger("mword.console")
 class Console:
     def __init__(
         self,
-        rig: Rig,
         engine: TrialEngine,
+        live: LiveCamera,
         host: str,
         port: int,
         task: str,
@@ -49,8 +48,7 @@ class Console:
         actor: str = "mword",
         token: str | None = None,
     ) -> None:
-        self.rig, self.engine = rig, engine
-        self.live: LiveCamera = engine.camera  # type: ignore[assignment]
+        self.rig, self.engine, self.live = engine.rig, engine, live
         self.lock = threading.RLock()
         config = engine.config
         self.actors = (HUMAN, *available_policies())
@@ -116,9 +114,9 @@ class Console:
         for client_id in list(self.messages) + list(self.server.get_clients()):
             self.messages[client_id] = message
         trial = self.engine.trial
-        if trial is not None and trial.stop_reason and self._stop_told is not trial:
+        if trial is not None and trial.stop is not None and self._stop_told is not trial:
             self._stop_told = trial
-            self.broadcast("Trial stopped", status.short_reason(trial.stop_reason), "blue")
+            self.broadcast("Trial stopped", status.stop_line(trial.stop), "blue")
 
     def guard(self, handler: Any, needs_control: bool = True, revert: Any = None) -> Any:
         return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)

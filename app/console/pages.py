@@ -111,7 +111,7 @@ class Pages:
         trial, engine = c.engine.trial, c.engine
         busy = c.worker.slot.what
         stage = "start"
-        if trial is not None and trial.stop_reason:
+        if trial is not None and trial.stop is not None:
             stage = "stopped"
         elif trial is not None:
             stage = (
@@ -134,7 +134,7 @@ class Pages:
             max_steps=engine.config.stop.max_steps,
             relative=engine.relative(trial.coverages[-1]) if trial and trial.coverages else None,
             target=engine.config.stop.target_relative_coverage,
-            stop_reason=trial.stop_reason if trial else None,
+            stop=trial.stop if trial else None,
             estop=c.ops.estopped,
             stage=stage,
             message=c.messages.get(page.client.client_id),
@@ -158,7 +158,7 @@ class Pages:
             and not c.ops.estopped
             and plan is not None
             and trial is not None
-            and not trial.stop_reason,
+            and trial.stop is None,
         )
 
     def refresh(self) -> None:

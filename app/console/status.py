@@ -8,6 +8,8 @@ from __future__ import annotations
 import html
 from dataclasses import dataclass
 
+from ..records import Stop, StopCode
+
 HINTS = {
     "start": "Press **Start trial** to reset the cloth and record step 0.",
     "first": "**1.** Click the operation point on the cloth.",
@@ -33,7 +35,7 @@ class StatusFacts:
     max_steps: int
     relative: float | None
     target: float
-    stop_reason: str | None
+    stop: Stop | None
     estop: bool
     stage: str  # key of HINTS
     message: str | None  # for this client only
@@ -62,10 +64,22 @@ def banner(facts: StatusFacts) -> str:
     return BANNER.format(text=text, background=background, colour=colour)
 
 
-def short_reason(reason: str) -> str:
-    """The stop reason in one short line; the first clause is the reason, the rest detail."""
-    head = reason.split(":", 1)[0]
-    return head if len(reason) > 60 else reason
+STOP_WORDS = {
+    StopCode.FLAT: "flat",
+    StopCode.STEP_LIMIT: "step limit",
+    StopCode.REFUSED: "refused",
+    StopCode.ESTOP: "e-stop",
+    StopCode.FAULT: "fault",
+    StopCode.OPERATOR: "ended by the operator",
+    StopCode.NEW_TRIAL: "a new trial was started",
+    StopCode.CLOSED: "closed",
+}
+
+
+def stop_line(stop: Stop) -> str:
+    """How the trial stopped in one short line: the code's words, the detail while it is short."""
+    words = STOP_WORDS[stop.code]
+    return f"{words}: {stop.detail}" if stop.detail and len(stop.detail) <= 60 else words
 
 
 def strip(facts: StatusFacts) -> str:
@@ -82,8 +96,8 @@ def strip(facts: StatusFacts) -> str:
         lines.append(progress)
     else:
         lines.append("**No trial running**")
-    if facts.stop_reason:
-        lines.append(f"**Stopped:** {html.escape(short_reason(facts.stop_reason))}")
+    if facts.stop is not None:
+        lines.append(f"**Stopped:** {html.escape(stop_line(facts.stop))}")
     lines.append(hint(facts))
     return "  \n".join(lines)
 

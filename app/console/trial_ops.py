@@ -91,8 +91,9 @@ class TrialOps:
     def start(self) -> None:
         s = self.state.settings
         self.new_trial()
-        self.engine.config = self.trial_config()
-        self.engine.start_trial(s.actor, s.task if self.sim else None, s.seed if self.sim else None)
+        self.engine.start_trial(
+            s.actor, s.task if self.sim else None, s.seed if self.sim else None, config=self.trial_config()
+        )
         self.after_step(None)
         self.report(f"trial started: {s.actor}" + (f", {s.task} seed {s.seed}" if self.sim else ""))
 
@@ -118,11 +119,11 @@ class TrialOps:
             with self.lock:
                 self.state.moving_since = None
         self.after_step(record)
-        metres = record.action["metres"] if record.action else None
+        metres = record.action.metres if record.action is not None and record.action.shortened else None
         shortened = (
-            f" (push shortened to {metres['distance'] * 100:.1f} of "
-            f"{metres['requested_distance'] * 100:.1f} cm to stay in reach)"
-            if metres and metres["distance"] < metres["requested_distance"]
+            f" (push shortened to {metres.distance * 100:.1f} of "
+            f"{metres.requested_distance * 100:.1f} cm to stay in reach)"
+            if metres is not None
             else ""
         )
         self.report(f"step {record.step}: rC {record.relative_coverage or 0:.3f}{shortened}")
@@ -142,12 +143,12 @@ class TrialOps:
         with self.lock:
             self.state.moving_since = time.monotonic()
         try:
-            reason = self.engine.run_policy(policy, should_continue=keep_going, on_step=on_step)
+            stop = self.engine.run_policy(policy, should_continue=keep_going, on_step=on_step)
         finally:
             with self.lock:
                 self.state.auto_run, self.state.moving_since = False, None
         self.update_proposal()
-        self.report(f"auto-run ended: {reason}")
+        self.report(f"auto-run ended: {stop}" if stop is not None else "auto-run ended before the stop rule")
 
     def after_step(self, record: StepRecord | None) -> None:
         if record is not None:
@@ -166,15 +167,14 @@ class TrialOps:
         self.update_proposal()
 
     def add_row(self, record: StepRecord) -> None:
-        robot = record.robot or {}
-        metres = (record.action or {}).get("metres") or {}
+        message = record.robot.message if record.robot is not None else None
         notes = [
             n
             for n in (
                 "E-STOPPED" if record.estopped else None,
                 f"fault: {record.fault}" if record.fault else None,
-                "shortened" if metres and metres["distance"] < metres["requested_distance"] else None,
-                robot.get("message") if robot.get("message") not in (None, "pushed") else None,
+                "shortened" if record.action is not None and record.action.shortened else None,
+                message if message != "pushed" else None,
                 record.frame_error,
             )
             if n
@@ -204,9 +204,8 @@ class TrialOps:
                 self.engine, s.task if self.sim else None, s.seed if self.sim else None, (first, second)
             )
         self.new_trial()
-        self.engine.config = self.trial_config()
         pair = self.state.pair
-        actor = pair.next_arm()
+        actor = pair.next_arm(self.trial_config())
         if actor is None:
             self.report("pair finished: both arms are in the table and the plot")
             return

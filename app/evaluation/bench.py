@@ -135,9 +135,9 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
             header = session.header
             budget = recorded_stop_rule(header)[1]
             recorded = (
-                header.get("policy"),
-                header.get("task"),
-                header.get("seed"),
+                header.policy,
+                header.task,
+                header.seed,
                 spec.max_steps if budget is None else budget,
             )
             if recorded != (spec.policy, spec.task, spec.seed, spec.max_steps):
@@ -171,12 +171,12 @@ def human_results(plan: BenchPlan) -> tuple[list[TrialResult], list[Skipped]]:
             skipped.append(Skipped(str(folder), str(error)))
             continue
         info = session.header
-        if info.get("task") not in plan.tasks or info.get("seed") not in plan.seeds:
+        if info.task not in plan.tasks or info.seed not in plan.seeds:
             continue
-        outcome = session.outcome or {}
-        if info.get("policy") != HUMAN and not (info.get("pair_id") or outcome.get("pair_id")):
+        if info.policy != HUMAN and not info.pair_id:
             continue  # a policy's console session outside any pair: the bench runs its own
-        actors = set(outcome.get("actors") or info.get("actors") or [info.get("policy")])
+        outcome = session.outcome
+        actors = set((outcome.actors if outcome else None) or info.actors or [info.policy])
         if len(actors) > 1:
             skipped.append(Skipped(str(folder), f"mixed actors ({', '.join(sorted(actors))}): not one arm"))
         elif len(session.steps) < 2:

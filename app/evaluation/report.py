@@ -43,7 +43,8 @@ CSV_FIELDS = (
     "normalized_improvement",
     "reached_step",
     "refused",
-    "stop_reason",
+    "stop_reason",  # the stop code (app.records.StopCode)
+    "stop_detail",
     "pair_id",
     "pair_arm",
     "session",
@@ -111,7 +112,8 @@ def write_csv(report: BenchReport, path: Path) -> None:
                     else repr(r.normalized_improvement),
                     "reached_step": "" if r.reached_step is None else r.reached_step,
                     "refused": int(r.refused),
-                    "stop_reason": r.stop_reason,
+                    "stop_reason": r.stop.code,
+                    "stop_detail": r.stop.detail,
                     "pair_id": r.pair_id or "",
                     "pair_arm": r.pair_arm or "",
                     "session": r.session,
@@ -126,7 +128,7 @@ def write_csv(report: BenchReport, path: Path) -> None:
                     "task": f.task,
                     "seed": f.seed,
                     "status": "failed",
-                    "stop_reason": f"failed: {f.error}",
+                    "stop_detail": f"failed: {f.error}",
                     "session": f.session,
                 }
             )

@@ -13,19 +13,19 @@ import base64
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 
+from robot.image_files import encode_image
+
+from ..engine import THESIS_TARGET_RC
 from ..session import SessionError, load_session
 from .steps import relatives, render_step, session_config, session_title
 from .viewer import hex_colour
 
 
 def _jpeg_data_uri(image: np.ndarray) -> str:
-    ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
-    if not ok:
-        raise SessionError("could not encode a frame as JPEG")
-    return "data:image/jpeg;base64," + base64.b64encode(encoded.tobytes()).decode("ascii")
+    data = encode_image(image, ".jpg", "an exported frame", quality=85)
+    return "data:image/jpeg;base64," + base64.b64encode(data).decode("ascii")
 
 
 def script_json(value: object) -> str:
@@ -41,11 +41,12 @@ def export_html(folders: list[Path], out: Path) -> Path:
             raise SessionError(f"{folder}: the session has no steps yet")
         config = session_config(session)
         steps = [render_step(session, i, config) for i in range(len(session.steps))]
-        target = (session.header.get("config", {}).get("stop") or {}).get("target_relative_coverage", 0.99)
+        stop = session.header.config.stop
+        target = THESIS_TARGET_RC if stop is None else stop.target_relative_coverage
         columns.append(
             {
                 "title": session_title(session),
-                "colour": hex_colour(str(session.header.get("policy"))),
+                "colour": hex_colour(session.header.policy),
                 "frames": [_jpeg_data_uri(s.image) for s in steps],
                 "captions": [s.text for s in steps],
                 "relatives": relatives(session),

@@ -3,8 +3,8 @@
 actor's colour, the actor's name on the image, and the step's facts in one line.
 
 A frame that is missing, unreadable or outside the session folder becomes a placeholder with the
-reason, so one bad file never makes a whole session unviewable. Older sessions (no per-step
-`estopped`, no `outcome` in the header) read the same: `load_session` fills the defaults.
+reason, so one bad file never makes a whole session unviewable. Sessions of every readable format
+read the same: `load_session` gives them all as format 2 (app.records).
 """
 
 from __future__ import annotations
@@ -33,14 +33,14 @@ class ReplayStep:
 
 def session_config(session: Session) -> MwordConfig:
     try:
-        return MwordConfig.from_dict(session.header.get("config", {}).get("mword", {}))
+        return MwordConfig.from_dict(session.header.config.mword)
     except ConfigError:
         return MwordConfig()
 
 
 def image_size(session: Session) -> tuple[int, int]:
-    intrinsics = session.header.get("camera", {}).get("intrinsics", {})
-    return int(intrinsics.get("width", 720)), int(intrinsics.get("height", 720))
+    camera = session.header.camera
+    return (720, 720) if camera is None else (camera.intrinsics.width, camera.intrinsics.height)
 
 
 def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
@@ -93,14 +93,14 @@ def step_facts(session: Session, index: int) -> str:
             parts.append(datetime.fromisoformat(step.ended).strftime("%H:%M:%S"))
         except ValueError:
             pass
-    metres = (step.action or {}).get("metres") or {}
-    if metres.get("requested_distance") and metres.get("distance", 0) < metres["requested_distance"]:
+    if step.action is not None and step.action.metres is not None and step.action.shortened:
+        metres = step.action.metres
         parts.append(
-            f"push shortened to {metres['distance'] * 100:.1f} of {metres['requested_distance'] * 100:.1f} cm"
+            f"push shortened to {metres.distance * 100:.1f} of {metres.requested_distance * 100:.1f} cm"
         )
     if step.estopped:
         parts.append("E-STOPPED")
-    message = (step.robot or {}).get("message")
+    message = step.robot.message if step.robot is not None else None
     if message and message != "pushed":
         parts.append(f"robot: {message}")
     if step.fault:
@@ -110,9 +110,11 @@ def step_facts(session: Session, index: int) -> str:
         start = taken.pixels[0]
         parts.append(f"next: {taken.policy} push from ({start[0]:.0f}, {start[1]:.0f})")
     elif taken is None:
-        reason = (session.outcome or {}).get("stop_reason")
+        outcome = session.outcome
         parts.append(
-            f"end: {reason}" if reason else "end: no stop reason recorded (cut off or an older session)"
+            f"end: {outcome.stop}"
+            if outcome is not None
+            else "end: no outcome recorded (the session was cut off)"
         )
     return " · ".join(parts)
 
@@ -124,7 +126,7 @@ def actor_of(session: Session, index: int) -> str:
     for step in (steps[index + 1] if index + 1 < len(steps) else None, steps[index]):
         if step is not None and step.policy != "observation":
             return step.policy
-    return str(session.header.get("policy", "?"))
+    return session.header.policy
 
 
 def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep:
@@ -148,11 +150,9 @@ def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep
 
 def session_title(session: Session) -> str:
     header = session.header
-    where = (
-        f"{header.get('task')} seed {header.get('seed')}" if header.get("task") else header.get("backend", "")
-    )
-    pair = f" · pair {header['pair_id']} arm {header.get('pair_arm')}" if header.get("pair_id") else ""
-    return f"{header.get('policy')} · {where} · {header.get('id')}{pair}"
+    where = f"{header.task} seed {header.seed}" if header.task else header.backend
+    pair = f" · pair {header.pair_id} arm {header.pair_arm}" if header.pair_id else ""
+    return f"{header.policy} · {where} · {header.id}{pair}"
 
 
 def relatives(session: Session) -> list[float]:

@@ -102,7 +102,7 @@ class ReplayViewer:
         playing = gui.add_checkbox("Play", False, hint=f"advance one step every {PLAY_PERIOD_S} s")
         captions = []
         for session in self.sessions:
-            colour = hex_colour(str(session.header.get("policy")))
+            colour = hex_colour(session.header.policy)
             gui.add_html(f'<b style="color:{colour}">{html.escape(session_title(session))}</b>')
             captions.append(gui.add_markdown(""))
         series = [viser.uplot.Series(label="step")]
@@ -110,7 +110,7 @@ class ReplayViewer:
             viser.uplot.Series(
                 label=html.escape(session_title(s))[:32],
                 width=2,
-                stroke=hex_colour(str(s.header.get("policy"))),
+                stroke=hex_colour(s.header.policy),
                 **({"dash": (6.0, 4.0)} if k else {}),
             )
             for k, s in enumerate(self.sessions)
