@@ -15,8 +15,7 @@ from perception.errors import USER_ERRORS, ConfigError
 from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 from robot.image_files import read_image, write_image
-
-from .evaluation.trials import TASKS
+from robot.tasks import TASKS
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
@@ -75,8 +74,9 @@ def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    from robot.backends import open_rig
     from robot.live import with_live_camera
-    from robot.rig import RigRequest, open_rig
+    from robot.rig import RigRequest
 
     from .console import Console, access_token
     from .console.gate import check_port_free

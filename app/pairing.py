@@ -11,7 +11,7 @@ import secrets
 from dataclasses import dataclass, field
 
 from .actions import ActionError
-from .engine import TrialConfig, TrialEngine
+from .engine import Ticket, TrialConfig, TrialEngine
 from .records import Stop
 
 
@@ -53,14 +53,20 @@ class TrialPair:
         )
         self.running = None
 
-    def next_arm(self, config: TrialConfig | None = None) -> str | None:
+    def next_arm(self, config: TrialConfig | None = None, ticket: Ticket | None = None) -> str | None:
         """End the running arm (if any) and start the next one with `config`; None when both are done."""
         self._collect()
         index = len(self.arms)
         if index >= len(self.actors):
             return None
         self.engine.start_trial(
-            self.actors[index], self.task, self.seed, pair_id=self.pair_id, pair_arm=index + 1, config=config
+            self.actors[index],
+            self.task,
+            self.seed,
+            pair_id=self.pair_id,
+            pair_arm=index + 1,
+            config=config,
+            ticket=ticket,
         )
         self.running = index
         return self.actors[index]

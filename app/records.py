@@ -235,7 +235,7 @@ def v1_stop(reason: str) -> Stop:
         return Stop(StopCode.REFUSED, reason)
     for prefix, code in _V1_PREFIXES:
         if reason.startswith(prefix):
-            return Stop(code, reason)
+            return Stop(code, reason[len(prefix) :].lstrip(":").strip() or reason)
     return Stop(StopCode.OPERATOR, reason)
 
 

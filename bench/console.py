@@ -36,13 +36,13 @@ import numpy as np
 from playwright.sync_api import sync_playwright
 
 from app.console import Console
-from app.console.headless import CHROMIUM, FLAGS, pixel_to_page, wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine, TrialState
 from robot.folder_camera import FolderCamera, FolderCameraConfig
 from robot.live import LiveCamera, with_live_camera
 from robot.protocols import Push, TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
+from tests.headless import CHROMIUM, FLAGS, pixel_to_page, wait_for
 
 IMAGE_MESSAGE_BYTES = 5_000  # a 720² JPEG is 20–60 kB; GUI and state messages are far smaller
 
@@ -134,7 +134,7 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
     engine = console.engine
     for _ in range(pushes):
         wait_for(
-            lambda: not console.worker.slot.busy and console.state.proposal is not None,
+            lambda: not console.engine.busy and console.state.proposal is not None,
             timeout=60,
             what="a proposal",
         )

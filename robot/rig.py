@@ -1,20 +1,19 @@
 """A rig: the camera, robot and table geometry a trial runs on, plus task control in sim.
 
-Each backend has one factory next to it (`robot.sim.rig`, `robot.franka_rig`, `robot.recorded`);
-`open_rig` is the one place that chooses among them and falls back to the simulated world, with one
-line saying why, when the requested hardware is absent. A rig is a context manager, so every caller
-closes the devices it opened in one way.
+Each backend has one factory next to it (`robot.sim.rig`, `robot.franka_rig`, `robot.recorded`),
+and `robot.backends.open_rig` chooses among them: the type imports none of its factories, so the
+factories can import it (docs/ARCHITECTURE.md, "Layers"). A rig is a context manager, so every
+caller closes the devices it opened in one way.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING, Protocol
 
 from .geometry import TableGeometry
-from .protocols import Camera, DeviceUnavailable, Robot
+from .protocols import Camera, Robot
 
 if TYPE_CHECKING:
     from .sim.world import SimWorld
@@ -60,22 +59,3 @@ class RigRequest:
     robot_host: str | None = None
     robot_config: str | None = None
     calibration: str | None = None
-
-
-def open_rig(request: RigRequest = RigRequest(), notice: Callable[[str], None] = print) -> Rig:
-    """The requested hardware, or the simulated world with one line saying why it is not there."""
-    from .sim.rig import open_sim_rig
-
-    if request.robot == "sim" and request.camera == "sim":
-        return open_sim_rig()
-    try:
-        if request.robot == "franka":
-            from .franka_rig import open_franka_rig
-
-            return open_franka_rig(request, notice)
-        from .recorded import open_recorded_rig
-
-        return open_recorded_rig(request.camera)
-    except DeviceUnavailable as error:
-        notice(f"mword: {error} — falling back to the simulated world")
-        return open_sim_rig()

@@ -26,7 +26,7 @@ def browser():
     server, and starved the next module's first frames."""
     from playwright.sync_api import sync_playwright
 
-    from app.console.headless import CHROMIUM, FLAGS
+    from tests.headless import CHROMIUM, FLAGS
 
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from app.console.headless import pixel_to_page, wait_for
 from app.console.view import is_flat
+from tests.headless import pixel_to_page, wait_for
 
 from .browser import sim_console
 
@@ -31,7 +31,7 @@ def released(console):
     console.control.lose(None, "test over")
     if console.rig.robot.estopped():
         console.rig.robot.reset_stop()
-    wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the console idle")
+    wait_for(lambda: not console.engine.busy, timeout=30, what="the console idle")
     console.state.settings.actor = "human"
     console.state.settings.max_steps = 2
     console.state.settings.stretch_px = 90.0
@@ -70,9 +70,7 @@ def start_trial(page, console):
     page.get_by_role("button", name=START).click()
     wait_for(
         lambda: (
-            console.engine.trial is not trial
-            and console.engine.trial is not None
-            and not console.worker.slot.busy
+            console.engine.trial is not trial and console.engine.trial is not None and not console.engine.busy
         ),
         timeout=60,
         what="a new trial at step 0",
@@ -116,9 +114,7 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     assert (console.engine.trial.folder / step["frame"]).is_file()
     assert step["coverage"] != steps_of(console)[0]["coverage"]
     wait_for(
-        lambda: (
-            console.state.pending is None and console.state.planned is None and not console.worker.slot.busy
-        ),
+        lambda: console.state.pending is None and console.state.planned is None and not console.engine.busy,
         what="the clicks cleared after the step",
     )
     page.close()
@@ -239,7 +235,7 @@ def test_mword_auto_run_runs_to_the_stop_rule_and_the_plot_counts_steps(browser,
         and page.get_by_role("button", name=START).is_disabled()
     )
     wait_for(
-        lambda: console.engine.trial.stop is not None and not console.worker.slot.busy,
+        lambda: console.engine.trial.stop is not None and not console.engine.busy,
         timeout=60,
         what="the stop rule",
     )
@@ -271,6 +267,6 @@ def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
         what="control lost and auto-run off",
     )
     at_loss = console.engine.trial.steps
-    wait_for(lambda: not console.worker.slot.busy, timeout=30, what="the push in flight to end")
+    wait_for(lambda: not console.engine.busy, timeout=30, what="the push in flight to end")
     assert console.engine.trial.steps <= at_loss + 1  # only the push already under way finished
     assert console.engine.trial.stop is None  # it did not run on to the stop rule

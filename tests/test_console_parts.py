@@ -4,7 +4,6 @@ port rules."""
 
 import socket
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -12,12 +11,12 @@ from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
 from app.cli import main
-from app.console.control import ActionSlot, BadMessage, ControlLock
+from app.console.control import BadMessage, ControlLock
 from app.console.gate import Gate, access_token, is_loopback
 from app.console.settings import TrialSettings
 from app.console.status import StatusFacts, banner, strip
 from app.console.worker import Worker
-from app.engine import EngineBusy
+from app.engine import BusyGate, EngineBusy, Ticket
 from app.records import Stop, StopCode
 from perception.errors import ConfigError
 from perception.overlay import HEATMAP_FULL_SCALE, heatmap_image
@@ -104,29 +103,34 @@ def test_losing_control_runs_the_stop_hooks_once_and_only_for_the_holder():
     assert lock.holder is None and len(calls) == 1 and "disconnected" in calls[0]
 
 
-def test_the_action_slot_is_claimed_once():
-    slot = ActionSlot()
-    slot.claim("pushing")
+def test_the_busy_gate_is_claimed_once_and_only_its_ticket_releases_it():
+    gate = BusyGate()
+    ticket = gate.claim("pushing")
     with pytest.raises(EngineBusy, match="pushing"):
-        slot.claim("pushing")
-    slot.release()
-    slot.claim("again")
+        gate.claim("pushing")
+    with gate.held("pushing", ticket):  # the holder passes its ticket: no second claim
+        assert gate.what == "pushing"
+    with pytest.raises(RuntimeError, match="not the current one"):
+        gate.release(Ticket("forged"))
+    gate.release(ticket)
+    with pytest.raises(RuntimeError, match="already released"), gate.held("again", ticket):
+        pass
+    assert gate.what is None
+    gate.release(gate.claim("again"))
 
 
 def test_the_worker_refuses_a_second_action_and_drop_cancels_the_queued_one():
-    started, release = threading.Event(), threading.Event()
-    worker = Worker(lambda *args: None, lambda: None)
+    started, release, finished = threading.Event(), threading.Event(), threading.Event()
+    gate = BusyGate()
+    worker = Worker(gate, lambda *args: None, finished.set)
     try:
-        worker.submit("first", lambda: (started.set(), release.wait(5)), None)
+        worker.submit("first", lambda ticket: (started.set(), release.wait(5)), None)
         started.wait(5)
         with pytest.raises(EngineBusy):
-            worker.submit("second", lambda: None, None)
+            worker.submit("second", lambda ticket: None, None)
         assert not worker.drop()  # a running action is not dropped (the e-stop stops the robot)
         release.set()
-        deadline = time.monotonic() + 5
-        while worker.slot.busy and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert not worker.slot.busy
+        assert finished.wait(5) and gate.what is None
     finally:
         worker.shutdown()
 

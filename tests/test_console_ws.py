@@ -10,8 +10,8 @@ import pytest
 import websockets
 
 from app.console.gate import HEARTBEAT_S, start_server
-from app.console.headless import wait_for
 from perception.errors import ConfigError
+from tests.headless import wait_for
 
 from .browser import CAMERA_MESSAGE, RawClient, sim_console
 
@@ -51,7 +51,7 @@ def test_two_execute_messages_back_to_back_give_one_push(console, monkeypatch):
     wait_for(
         lambda: (
             console.engine.trial is not None
-            and not console.worker.slot.busy
+            and not console.engine.busy
             and console.state.proposal is not None
         ),
         timeout=60,
@@ -61,7 +61,7 @@ def test_two_execute_messages_back_to_back_give_one_push(console, monkeypatch):
     client.press(page.panel.execute)
     client.press(page.panel.execute)
     wait_for(
-        lambda: console.engine.trial.steps > steps and not console.worker.slot.busy,
+        lambda: console.engine.trial.steps > steps and not console.engine.busy,
         timeout=30,
         what="the push",
     )

@@ -11,6 +11,7 @@ import pytest
 
 import robot.franka
 from app.calibrate import capture_views, orbit_poses
+from robot.backends import open_rig
 from robot.calibration import (
     CalibrationError,
     HandEyeResult,
@@ -23,7 +24,7 @@ from robot.franka import FrankaConfig, FrankaRobot
 from robot.geometry import invert_pose
 from robot.protocols import Push, TargetRefused
 from robot.recorded import OfflineRobot
-from robot.rig import RigRequest, open_rig
+from robot.rig import RigRequest
 
 from .fakes import BOARD, INTRINSICS, TRUE_TOOL_T_CAM, FakePanda, views
 

@@ -8,7 +8,6 @@ import cv2
 import numpy as np
 import pytest
 
-from app.console.headless import wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, make_policy
 from app.replay import ReplayViewer, export_html, render_step
@@ -16,6 +15,7 @@ from app.replay.export import script_json
 from app.replay.steps import session_config
 from app.session import load_session
 from robot.sim.rig import open_sim_rig
+from tests.headless import wait_for
 
 HOSTILE = "</script><script>alert(1)</script>"
 

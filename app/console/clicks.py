@@ -6,25 +6,38 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 import viser
 
 from ..actions import ActionError, PixelAction
-from ..engine import EngineBusy
+from ..engine import EngineBusy, TrialEngine
 from ..policies import HUMAN
-from .control import BadMessage
-
-if TYPE_CHECKING:
-    from .console import Console
+from .control import BadMessage, ControlLock, Notify
+from .trial_ops import ConsoleState
+from .view import ImageLayout
 
 log = logging.getLogger("mword.console")
 
 
 class HumanClicks:
-    def __init__(self, console: Console) -> None:
-        self.console = console
+    """Turns clicks into the human's plan in `state`; reads the engine, never moves the robot."""
+
+    def __init__(
+        self,
+        state: ConsoleState,
+        lock: threading.RLock,
+        engine: TrialEngine,
+        control: ControlLock,
+        layout: ImageLayout,
+        notify: Notify,
+        refresh: Callable[[], None],
+    ) -> None:
+        self.state, self.lock, self.engine, self.control = state, lock, engine, control
+        self.layout, self.notify, self.refresh = layout, notify, refresh
         self.log: list[tuple[float, float]] = []  # (perf_counter at entry, seconds handling): bench
 
     def on_click(self, event: viser.SceneNodePointerEvent) -> None:
@@ -35,32 +48,33 @@ class HumanClicks:
                 len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v) for v in ray
             ):
                 raise BadMessage(f"a click ray must be two triples of finite numbers, got {ray!r}")
-            if not self.console.control.holds(event.client_id):
+            if not self.control.holds(event.client_id):
                 raise ActionError("you are observing: press 'Take control' to act")
-            if self.console.state.settings.actor != HUMAN:
+            if self.state.settings.actor != HUMAN:
                 raise ActionError(
-                    f"the actor is {self.console.state.settings.actor}: choose 'human' to click actions"
+                    f"the actor is {self.state.settings.actor}: choose 'human' to click actions"
                 )
-            if self.console.worker.slot.busy:
+            if self.engine.busy:
                 raise EngineBusy("the robot is moving: clicks are ignored until the step ends")
             origin, direction = (tuple(float(x) for x in v) for v in ray)
-            pixel = self.console.layout.ray_to_pixel(0, origin, direction)  # type: ignore[arg-type]  # 3 checked
+            pixel = self.layout.ray_to_pixel(0, origin, direction)  # type: ignore[arg-type]  # 3 checked
             if pixel is None:
                 raise ActionError("that click is off the image")
             self._handle_click(pixel)
         except BadMessage as error:
             log.warning("bad message from client %s: %s", event.client_id, error)
-            self.console.notify(event.client, "Bad input", str(error), "red")
+            self.notify(event.client, "Bad input", str(error), "red")
         except (ActionError, EngineBusy) as error:
-            self.console.notify(event.client, "Click ignored", str(error), "yellow")
+            self.notify(event.client, "Click ignored", str(error), "yellow")
         finally:
             self.log.append((started, time.perf_counter() - started))
-            self.console.refresh()
+            self.refresh()
 
     def _handle_click(self, pixel: tuple[float, float]) -> None:
-        with self.console.lock:
-            state, engine = self.console.state, self.console.engine
-            observation = engine.last
+        engine = self.engine.snapshot()
+        observation = engine.last
+        with self.lock:
+            state = self.state
             if state.pending is None:
                 if observation is None or observation.result is None or engine.trial is None:
                     raise ActionError("no analysed frame yet: start a trial first")
@@ -76,5 +90,5 @@ class HumanClicks:
                 state.second, state.pending = pixel, None
 
     def cancel(self, event: Any) -> None:
-        with self.console.lock:
-            self.console.state.clear_clicks()
+        with self.lock:
+            self.state.clear_clicks()

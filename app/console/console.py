@@ -4,7 +4,8 @@ The console only drives the engine; everything it records goes through the engin
 change a trial are the controller's alone (observers see them disabled, and their edits are
 reverted); view preferences (overlay layers, the view) belong to each page. A message goes to
 the page that caused it; what every operator must know (e-stop, fault, a trial stopping, control
-changing hands) goes to all.
+changing hands) goes to all. The page parts see the console only as `PageCommands` and a
+`ConsoleSnapshot` (app/console/commands.py; docs/ARCHITECTURE.md, "The console").
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable
 
 from ..actions import ActionError
-from ..engine import EngineBusy, TrialEngine
+from ..engine import EngineBusy, Ticket, TrialEngine
 from ..policies import HUMAN, available_policies
 from . import status
 from .clicks import HumanClicks
+from .commands import ConsoleSnapshot, Handler
 from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
@@ -63,7 +65,7 @@ class Console:
             )
         )
         self.control = ControlLock()
-        self.worker = Worker(self.notify, self.refresh)
+        self.worker = Worker(engine.gate, self.notify, self.refresh)
         self.ops = TrialOps(engine, self.state, self.lock, self.report_all, self.refresh, self.control.holds)
         self.control.on_stop.append(self._stop_work)
         intrinsics = self.live.intrinsics
@@ -71,9 +73,13 @@ class Console:
         self.messages: dict[int, str] = {}
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
-        self.clicks = HumanClicks(self)
+        self.clicks = HumanClicks(
+            self.state, self.lock, engine, self.control, self.layout, self.notify, self.refresh
+        )
         self.fps = fps
-        self.pages = Pages(self)  # before the server: a page may connect as soon as it listens
+        self._ticked = 0.0
+        # before the server: a page may connect as soon as it listens
+        self.pages = Pages(self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout)
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
@@ -118,8 +124,32 @@ class Console:
             self._stop_told = trial
             self.broadcast("Trial stopped", status.stop_line(trial.stop), "blue")
 
-    def guard(self, handler: Any, needs_control: bool = True, revert: Any = None) -> Any:
+    def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
         return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+
+    def snapshot(self) -> ConsoleSnapshot:
+        """The state every page renders, taken at once under the console's lock."""
+        with self.lock:
+            state, pair = self.state, self.state.pair
+            finished = pair is not None and bool(pair.arms)
+            return ConsoleSnapshot(
+                engine=self.engine.snapshot(),
+                settings=state.settings.values(),
+                actor=state.settings.actor,
+                pending=state.pending,
+                second=state.second,
+                planned=state.planned,
+                proposal=state.proposal,
+                auto_run=state.auto_run,
+                moving_since=state.moving_since,
+                rows=tuple(state.rows),
+                pair_table=pair.table_markdown() if pair is not None and finished else None,
+                pair_arms=tuple(tuple(arm.relative) for arm in pair.arms) if pair is not None else (),
+                controller=self.control.holder,
+                robot_state=self.rig.robot.state(),
+                estopped=self.ops.estopped,
+                messages=dict(self.messages),
+            )
 
     # --- control ----------------------------------------------------------------------------
     def _stop_work(self, why: str) -> None:
@@ -189,7 +219,23 @@ class Console:
     def execute(self, event: Any) -> None:
         self._not_estopped()
         plan = self.ops.plan_for_execute()
-        self.worker.submit("pushing", lambda: self.ops.push(plan), event.client)
+        self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket), event.client)
+
+    def click(self, event: Any) -> None:
+        self.clicks.on_click(event)
+
+    def cancel_clicks(self, event: Any) -> None:
+        self.clicks.cancel(event)
+
+    def edit_setting(self, name: str, event: Any) -> None:
+        if self.engine.busy:
+            raise BadMessage(f"{name} cannot change while {self.engine.gate.what}")
+        with self.lock:
+            self.state.settings.set(name, event.target.value, self.actors)
+            if name == "actor":
+                self.state.clear_clicks()
+        if name == "actor":
+            self.ops.update_proposal()
 
     def set_auto(self, event: Any) -> None:
         value = event.target.value
@@ -205,7 +251,9 @@ class Console:
         with self.lock:
             self.state.auto_run = True
         try:
-            self.worker.submit("auto-run", lambda: self.ops.auto_run(event.client_id), event.client)
+            self.worker.submit(
+                "auto-run", lambda ticket: self.ops.auto_run(event.client_id, ticket), event.client
+            )
         except EngineBusy:
             with self.lock:
                 self.state.auto_run = False
@@ -213,14 +261,15 @@ class Console:
 
     def pair_next(self, event: Any, order: str) -> None:
         self._not_estopped()
-        self.worker.submit("starting the next arm", lambda: self.ops.pair_next(order), event.client)
+        self.worker.submit(
+            "starting the next arm", lambda ticket: self.ops.pair_next(order, ticket), event.client
+        )
 
     def capture(self, event: Any) -> None:
-        self.worker.submit(
-            "capturing the flat reference",
-            lambda: self.report_all(f"flat reference coverage {self.engine.capture_reference():.4f}"),
-            event.client,
-        )
+        def work(ticket: Ticket) -> None:
+            self.report_all(f"flat reference coverage {self.engine.capture_reference(ticket):.4f}")
+
+        self.worker.submit("capturing the flat reference", work, event.client)
 
     # --- display ------------------------------------------------------------------------------
     def refresh(self) -> None:
@@ -241,7 +290,17 @@ class Console:
                     self.pages.send_frame(frame.image)
                 except Exception:  # one bad frame must not end the live view
                     log.exception("could not draw a frame")
+            self._tick()
             time.sleep(max(0.0, 1.0 / self.fps - (time.monotonic() - began)))
+
+    def _tick(self) -> None:
+        """Watch the robot and refresh the pages now and then ("moving 1.4 s" counts up)."""
+        now = time.monotonic()
+        period = 0.2 if self.state.moving_since is not None else 0.5
+        if now - self._ticked > period:
+            self._ticked = now
+            self.watch_robot()
+            self.refresh()
 
     def stop(self) -> None:
         self._running = False

@@ -1,9 +1,9 @@
-"""The control lock and the one-action slot, and the guard every console callback goes through.
+"""The control lock, and the guard every console callback goes through.
 
 One client controls; the others observe. Losing control (release, disconnect — the websocket
 heartbeat included —, an e-stop, a fault) runs the `on_stop` hooks at once, which end Auto-run
-and drop whatever was queued. The action slot is claimed in the callback where a request
-arrives, before any work is queued, so two Execute messages back to back give one push.
+and drop whatever was queued. Whether the robot is busy is the engine's gate alone
+(`app.engine.BusyGate`, claimed by `Worker.submit` in the callback where a request arrives).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from typing import Any, Literal
 from perception.errors import USER_ERRORS
 
 from ..actions import ActionError
-from ..engine import EngineBusy
 
 log = logging.getLogger("mword.console")
 
@@ -57,27 +56,6 @@ class ControlLock:
         """End Auto-run and drop queued work, keeping control where it is (e-stop, fault)."""
         for hook in self.on_stop:
             hook(why)
-
-
-class ActionSlot:
-    """At most one robot action queued or running. `claim` never blocks."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self.what: str | None = None
-
-    def claim(self, what: str) -> None:
-        if not self._lock.acquire(blocking=False):
-            raise EngineBusy(f"busy ({self.what}): wait for it to finish")
-        self.what = what
-
-    def release(self) -> None:
-        self.what = None
-        self._lock.release()
-
-    @property
-    def busy(self) -> bool:
-        return self._lock.locked()
 
 
 Colour = Literal["blue", "red", "green", "yellow"]  # a notification's, by what it says

@@ -1,13 +1,15 @@
 """Every connected page: its panel, its own copy of the live image, its view; building them on
-connect, wiring their callbacks to the console, and showing each the state as it is now."""
+connect, wiring their widgets to the console's `PageCommands`, and showing each a
+`ConsoleSnapshot` (docs/ARCHITECTURE.md, "The console")."""
 
 from __future__ import annotations
 
 import html
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
@@ -15,13 +17,11 @@ import viser
 
 from ..policies import HUMAN, available_policies
 from . import status
-from .control import BadMessage
+from .commands import ConsoleSnapshot, Handler, PageCommands
 from .panel import SETTINGS, ClientPanel, PanelView
 from .picture import Marks, Picture
-from .view import fit, keep_flat
-
-if TYPE_CHECKING:
-    from .console import Console
+from .settings import TrialSettings
+from .view import ImageLayout, fit, keep_flat
 
 STEPS_HEADER = "| step | actor | rC | note |\n|---|---|---|---|"
 PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(
@@ -40,20 +40,40 @@ class Page:
     last_marks: tuple = ()
 
 
+def stage_of(snap: ConsoleSnapshot) -> str:
+    """Which step of the workflow the controller is at (a key of status.HINTS)."""
+    trial = snap.engine.trial
+    if trial is None:
+        return "start"
+    if trial.stop is not None:
+        return "stopped"
+    if snap.actor != HUMAN:
+        return "policy"
+    return "ready" if snap.planned else "second" if snap.pending else "first"
+
+
 class Pages:
-    def __init__(self, console: Console) -> None:
-        self.console = console
+    def __init__(
+        self,
+        commands: PageCommands,
+        snapshot: Callable[[], ConsoleSnapshot],
+        settings: TrialSettings,
+        actors: tuple[str, ...],
+        sim: bool,
+        layout: ImageLayout,
+    ) -> None:
+        self.commands, self.snapshot = commands, snapshot
+        self.settings, self.actors, self.sim, self.layout = settings, actors, sim, layout
         self.pages: dict[int, Page] = {}
         self.picture = Picture()
         self._lock = threading.Lock()
         self._refreshing = threading.RLock()
-        self._ticked = 0.0
 
     def connect(self, client: viser.ClientHandle) -> None:
-        c = self.console
-        panel = ClientPanel(client, c.state.settings, c.actors, c.ops.sim)
-        blank = np.zeros((c.layout.height, c.layout.width, 3), np.uint8)
-        image = c.layout.add_image(client.scene, 0, blank)
+        do = self.commands
+        panel = ClientPanel(client, self.settings, self.actors, self.sim)
+        blank = np.zeros((self.layout.height, self.layout.width, 3), np.uint8)
+        image = self.layout.add_image(client.scene, 0, blank)
         with panel.pair_folder:
             order = client.gui.add_dropdown("Order", PAIR_ORDERS, initial_value=f"{HUMAN} → mword")
             button = client.gui.add_button("Start pair / next arm", color="blue")
@@ -62,101 +82,82 @@ class Pages:
                 "state. An arm ends at the stop rule or when you press the button._"
             )
         page = Page(client, panel, image, order, table)
-        guard = c.guard
-        panel.estop.on_click(guard(c.estop, needs_control=False))
-        panel.release_estop.on_click(guard(c.release_estop))
-        panel.take.on_click(guard(c.take_control, needs_control=False))
-        panel.release.on_click(guard(c.release_control))
-        panel.start.on_click(guard(c.start_trial))
-        panel.execute.on_click(guard(c.execute))
-        panel.enter.on_trigger(guard(c.execute))
-        panel.cancel.on_click(guard(c.clicks.cancel))
-        panel.escape.on_trigger(guard(c.clicks.cancel))
-        panel.capture.on_click(guard(c.capture))
-        panel.auto.on_update(guard(c.set_auto, revert=lambda e: panel.revert_auto(c.state.auto_run)))
-        button.on_click(guard(lambda e: c.pair_next(e, str(order.value))))
+        guard = do.guard
+        panel.estop.on_click(guard(do.estop, needs_control=False))
+        panel.release_estop.on_click(guard(do.release_estop))
+        panel.take.on_click(guard(do.take_control, needs_control=False))
+        panel.release.on_click(guard(do.release_control))
+        panel.start.on_click(guard(do.start_trial))
+        panel.execute.on_click(guard(do.execute))
+        panel.enter.on_trigger(guard(do.execute))
+        panel.cancel.on_click(guard(do.cancel_clicks))
+        panel.escape.on_trigger(guard(do.cancel_clicks))
+        panel.capture.on_click(guard(do.capture))
+        panel.auto.on_update(guard(do.set_auto, revert=lambda e: panel.revert_auto(self.snapshot().auto_run)))
+        button.on_click(guard(lambda e: do.pair_next(e, str(order.value))))
         for name in SETTINGS:
-            panel.inputs[name].on_update(
-                guard(
-                    lambda event, name=name: self._edit(name, event),
-                    revert=lambda event, name=name: panel.revert(name, c.state.settings.values()[name]),
-                )
-            )
+            panel.inputs[name].on_update(guard(*self._setting_handlers(panel, name)))
         for box in panel.layers.values():
             box.on_update(lambda _: None)  # read per frame: the page's own view
-        panel.reset_view.on_click(lambda event: fit(client, c.layout))
-        image.on_click(c.clicks.on_click)
-        keep_flat(client, c.layout)
+        panel.reset_view.on_click(lambda event: fit(client, self.layout))
+        image.on_click(do.click)
+        keep_flat(client, self.layout)
         with self._lock:
             self.pages[client.client_id] = page
         self.refresh()
 
-    def _edit(self, name: str, event: Any) -> None:
-        c = self.console
-        if c.worker.slot.busy:
-            raise BadMessage(f"{name} cannot change while {c.worker.slot.what}")
-        with c.lock:
-            c.state.settings.set(name, event.target.value, c.actors)
-            if name == "actor":
-                c.state.clear_clicks()
-        if name == "actor":
-            c.ops.update_proposal()
+    def _setting_handlers(self, panel: ClientPanel, name: str) -> tuple[Handler, bool, Handler]:
+        """(edit, needs control, revert) for one setting's input."""
+
+        def edit(event: Any) -> None:
+            self.commands.edit_setting(name, event)
+
+        def revert(event: Any) -> None:
+            panel.revert(name, self.snapshot().settings[name])
+
+        return edit, True, revert
 
     def drop(self, client_id: int) -> None:
         with self._lock:
             self.pages.pop(client_id, None)
 
-    def _view(self, page: Page) -> PanelView:
-        c, state = self.console, self.console.state
-        trial, engine = c.engine.trial, c.engine
-        busy = c.worker.slot.what
-        stage = "start"
-        if trial is not None and trial.stop is not None:
-            stage = "stopped"
-        elif trial is not None:
-            stage = (
-                "policy"
-                if state.settings.actor != HUMAN
-                else "ready"
-                if state.planned
-                else "second"
-                if state.pending
-                else "first"
-            )
+    def _view(self, page: Page, snap: ConsoleSnapshot) -> PanelView:
+        trial, config = snap.engine.trial, snap.engine.config
+        busy = snap.engine.busy
+        viewer = page.client.client_id
         facts = status.StatusFacts(
-            viewer=page.client.client_id,
-            controller=c.control.holder,
-            robot=c.rig.robot.state(),
-            moving_s=None if state.moving_since is None else time.monotonic() - state.moving_since,
+            viewer=viewer,
+            controller=snap.controller,
+            robot=snap.robot_state,
+            moving_s=None if snap.moving_since is None else time.monotonic() - snap.moving_since,
             busy=busy,
-            actor=state.settings.actor,
+            actor=snap.actor,
             step=trial.steps if trial else None,
-            max_steps=engine.config.stop.max_steps,
-            relative=engine.relative(trial.coverages[-1]) if trial and trial.coverages else None,
-            target=engine.config.stop.target_relative_coverage,
+            max_steps=config.stop.max_steps,
+            relative=trial.relative[-1] if trial and trial.relative else None,
+            target=config.stop.target_relative_coverage,
             stop=trial.stop if trial else None,
-            estop=c.ops.estopped,
-            stage=stage,
-            message=c.messages.get(page.client.client_id),
+            estop=snap.estopped,
+            stage=stage_of(snap),
+            message=snap.messages.get(viewer),
         )
         # viser renders markdown's raw HTML unsanitised: messages (which may quote client input) are escaped
         text = status.strip(facts) + (
             f"  \n<small>{html.escape(facts.message)}</small>" if facts.message else ""
         )
-        plan = state.planned if state.settings.actor == HUMAN else state.proposal
         return PanelView(
             banner=status.banner(facts),
             status=text,
-            steps_table=STEPS_HEADER + "\n" + "\n".join(state.rows[-10:]) if state.rows else "",
-            settings=state.settings.values(),
-            auto_run=state.auto_run,
-            controlling=c.control.holds(page.client.client_id),
-            someone_controls=c.control.holder is not None,
+            steps_table=STEPS_HEADER + "\n" + "\n".join(snap.rows[-10:]) if snap.rows else "",
+            settings=snap.settings,
+            auto_run=snap.auto_run,
+            controlling=snap.controller == viewer,
+            someone_controls=snap.controller is not None,
             busy=busy is not None,
-            estop=c.ops.estopped,
+            estop=snap.estopped,
             can_execute=busy is None
-            and not c.ops.estopped
-            and plan is not None
+            and not snap.estopped
+            and snap.plan is not None
             and trial is not None
             and trial.stop is None,
         )
@@ -165,34 +166,28 @@ class Pages:
         """Show every page the state as it is now (callbacks, the worker and the frame loop all
         call this; one at a time, so a page never gets two interleaved views)."""
         with self._refreshing:
-            self._refresh()
+            snap = self.snapshot()
+            with self._lock:
+                pages = list(self.pages.values())
+            trial = snap.engine.trial
+            current = list(trial.relative) if trial else []
+            max_steps, target = snap.settings["max_steps"], snap.settings["target_rc"]
+            data = ClientPanel.series_data(current, max_steps, target, snap.pair_arms)
+            for page in pages:
+                page.panel.show(self._view(page, snap))
+                page.panel.plot_data(data)
+                if snap.pair_table is not None:
+                    page.panel.update(page.pair_table, "content", snap.pair_table)
 
-    def _refresh(self) -> None:
-        c = self.console
-        with self._lock:
-            pages = list(self.pages.values())
-        trial = c.engine.trial
-        current = [c.engine.relative(v) or 0.0 for v in trial.coverages] if trial else []
-        arms = tuple(arm.relative for arm in c.state.pair.arms) if c.state.pair else ()
-        data = ClientPanel.series_data(current, c.state.settings.max_steps, c.state.settings.target_rc, arms)
-        for page in pages:
-            page.panel.show(self._view(page))
-            page.panel.plot_data(data)
-            if c.state.pair is not None and c.state.pair.arms:
-                page.panel.update(page.pair_table, "content", c.state.pair.table_markdown())
-
-    def marks(self) -> Marks:
-        c, state = self.console, self.console.state
-        with c.lock:
-            observation = None if c.worker.slot.busy else c.engine.last
-            proposal = state.proposal if state.settings.actor != HUMAN else None
-            return Marks(
-                observation, state.settings.actor, state.pending, state.second, state.planned, proposal
-            )
+    @staticmethod
+    def marks(snap: ConsoleSnapshot) -> Marks:
+        observation = None if snap.engine.busy else snap.engine.last
+        proposal = snap.proposal if snap.actor != HUMAN else None
+        return Marks(observation, snap.actor, snap.pending, snap.second, snap.planned, proposal)
 
     def send_frame(self, image: np.ndarray) -> int:
         """Compose and send the frame to every page whose picture changed; returns pages sent."""
-        marks = self.marks()
+        marks = self.marks(self.snapshot())
         with self._lock:
             pages = list(self.pages.values())
         composed: dict[tuple, np.ndarray] = {}
@@ -215,10 +210,4 @@ class Pages:
             page.image.image = composed[key]
             page.last_image, page.last_marks = image, key
             sent += 1
-        now = time.monotonic()
-        period = 0.2 if self.console.state.moving_since is not None else 0.5  # "moving 1.4 s" counts up
-        if now - self._ticked > period:
-            self._ticked = now
-            self.console.watch_robot()
-            self.refresh()
         return sent

@@ -5,6 +5,7 @@ this module only builds the widgets and applies a `PanelView` to them, sending o
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,8 +14,8 @@ import viser
 import viser.uplot
 
 from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
+from robot.tasks import TASKS
 
-from ..evaluation.trials import TASKS
 from .settings import TrialSettings
 
 SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
@@ -124,13 +125,13 @@ class ClientPanel:
 
     @staticmethod
     def series_data(
-        current: list[float], max_steps: int, target: float, arms: tuple[list[float], ...] = ()
+        current: Sequence[float], max_steps: int, target: float, arms: Sequence[Sequence[float]] = ()
     ) -> tuple[np.ndarray, ...]:
         """x = step numbers 0..n (at least the step budget, growing past it), the trial's rC, up
         to two pair arms (not padded past their end) and the target line."""
         length = max([len(current), *[len(a) for a in arms], max_steps + 1])
 
-        def padded(values: list[float]) -> np.ndarray:
+        def padded(values: Sequence[float]) -> np.ndarray:
             return np.array(list(values) + [np.nan] * (length - len(values)), float)
 
         arm_series = [padded(a) for a in arms[:2]] + [np.full(length, np.nan)] * (2 - len(arms[:2]))

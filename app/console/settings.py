@@ -12,7 +12,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from ..evaluation.trials import TASKS
+from robot.tasks import TASKS
+
 from .control import BadMessage
 
 

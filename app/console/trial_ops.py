@@ -1,6 +1,6 @@
 """What the console asks of the engine: start a trial, one push, Auto-run, the next pair arm.
 
-Each runs on the worker behind the action slot. Every plan (the human's clicks, a policy's
+Each runs on the worker holding the engine's busy-gate `Ticket`. Every plan (the human's clicks, a policy's
 proposal) carries the camera frame it was planned on; the engine refuses it once the frame has
 changed, so a plan is never replayed on a different cloth.
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..actions import ActionError, PixelAction
-from ..engine import StopRule, TrialConfig, TrialEngine
+from ..engine import StopRule, Ticket, TrialConfig, TrialEngine
 from ..pairing import TrialPair
 from ..policies import HUMAN, Policy, PolicyContext, make_policy
 from ..session import StepRecord
@@ -88,11 +88,15 @@ class TrialOps:
             self.state.proposal, self.state.rows = None, []
         self.changed()
 
-    def start(self) -> None:
+    def start(self, ticket: Ticket) -> None:
         s = self.state.settings
         self.new_trial()
         self.engine.start_trial(
-            s.actor, s.task if self.sim else None, s.seed if self.sim else None, config=self.trial_config()
+            s.actor,
+            s.task if self.sim else None,
+            s.seed if self.sim else None,
+            config=self.trial_config(),
+            ticket=ticket,
         )
         self.after_step(None)
         self.report(f"trial started: {s.actor}" + (f", {s.task} seed {s.seed}" if self.sim else ""))
@@ -109,12 +113,12 @@ class TrialOps:
             )
         return plan
 
-    def push(self, plan: PixelAction) -> None:
+    def push(self, plan: PixelAction, ticket: Ticket) -> None:
         with self.lock:
             self.state.moving_since = time.monotonic()
         self.changed()
         try:
-            record = self.engine.execute(plan)
+            record = self.engine.execute(plan, ticket)
         finally:
             with self.lock:
                 self.state.moving_since = None
@@ -128,7 +132,7 @@ class TrialOps:
         )
         self.report(f"step {record.step}: rC {record.relative_coverage or 0:.3f}{shortened}")
 
-    def auto_run(self, owner: int) -> None:
+    def auto_run(self, owner: int, ticket: Ticket) -> None:
         """The policy acts until the stop rule, or until Auto-run is off, control changes hands
         or the e-stop is pressed (checked before every push)."""
         policy = self.policy()
@@ -143,7 +147,7 @@ class TrialOps:
         with self.lock:
             self.state.moving_since = time.monotonic()
         try:
-            stop = self.engine.run_policy(policy, should_continue=keep_going, on_step=on_step)
+            stop = self.engine.run_policy(policy, keep_going, on_step, ticket)
         finally:
             with self.lock:
                 self.state.auto_run, self.state.moving_since = False, None
@@ -196,7 +200,7 @@ class TrialOps:
             except ActionError as error:
                 self.report(str(error))
 
-    def pair_next(self, order: str) -> None:
+    def pair_next(self, order: str, ticket: Ticket) -> None:
         s = self.state.settings
         if self.state.pair is None or self.state.pair.done:
             first, second = (part.strip() for part in order.split("→"))
@@ -205,7 +209,7 @@ class TrialOps:
             )
         self.new_trial()
         pair = self.state.pair
-        actor = pair.next_arm(self.trial_config())
+        actor = pair.next_arm(self.trial_config(), ticket)
         if actor is None:
             self.report("pair finished: both arms are in the table and the plot")
             return

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Protocol
 
 from perception.errors import ConfigError
+from robot.tasks import TASKS
 
 from ..engine import StopRule
 from ..policies import HUMAN
@@ -23,7 +24,7 @@ from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .runners import Outcome, Runner
-from .trials import TASKS, TrialSpec
+from .trials import TrialSpec
 
 SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
 

@@ -11,11 +11,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from perception.errors import ConfigError
+from robot.tasks import TASKS
 
 if TYPE_CHECKING:
     from ..session import StepRecord
-
-TASKS = ("easy", "hard")
 
 
 @dataclass(frozen=True)

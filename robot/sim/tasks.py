@@ -29,12 +29,14 @@ import numpy as np
 
 from perception.errors import ConfigError
 
+from ..tasks import TASKS as TRIAL_TASKS
+from ..tasks import TaskName as TrialTask
 from . import mesh
 from .model import apply_lighting, build_xml
 from .world import SimExploded, SimWorld
 
-TaskName = Literal["flat", "easy", "hard"]
-TASKS: tuple[TaskName, ...] = ("flat", "easy", "hard")
+TaskName = Literal["flat"] | TrialTask  # "flat": the reference the trial tasks are measured against
+TASKS: tuple[TaskName, ...] = ("flat", *TRIAL_TASKS)
 BUILDER_VERSION = 4
 CRUMPLE_PUSHES = (10, 17)  # [low, high) short inward pushes per crumpled state
 ATTEMPTS = 30  # pushes drawn at most per state (easy undoes those that fold the cloth over)

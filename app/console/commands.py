@@ -1,0 +1,77 @@
+"""What a page may ask of the console, and the frozen view it renders from.
+
+The page parts (`pages`, `clicks`) never reach into the `Console`: they call `PageCommands` (each
+takes the viser event that asked) and draw a `ConsoleSnapshot` taken under the console's lock, so
+a page never shows half of one state and half of the next (docs/ARCHITECTURE.md, "The console").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from ..actions import PixelAction
+from ..engine import EngineSnapshot
+from ..policies import HUMAN
+
+Handler = Callable[[Any], None]
+
+
+class PageCommands(Protocol):
+    def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
+        """`handler` behind the control check and the error-to-notification wall."""
+        ...
+
+    def estop(self, event: Any) -> None: ...
+
+    def release_estop(self, event: Any) -> None: ...
+
+    def take_control(self, event: Any) -> None: ...
+
+    def release_control(self, event: Any) -> None: ...
+
+    def start_trial(self, event: Any) -> None: ...
+
+    def execute(self, event: Any) -> None: ...
+
+    def cancel_clicks(self, event: Any) -> None: ...
+
+    def capture(self, event: Any) -> None: ...
+
+    def set_auto(self, event: Any) -> None: ...
+
+    def pair_next(self, event: Any, order: str) -> None: ...
+
+    def edit_setting(self, name: str, event: Any) -> None: ...
+
+    def click(self, event: Any) -> None:
+        """A click on the live image (the human baseline's operation point or direction)."""
+        ...
+
+
+@dataclass(frozen=True)
+class ConsoleSnapshot:
+    """Everything a page shows, as it was at one instant."""
+
+    engine: EngineSnapshot
+    settings: dict[str, Any]
+    actor: str
+    pending: tuple[float, float] | None
+    second: tuple[float, float] | None
+    planned: PixelAction | None
+    proposal: PixelAction | None
+    auto_run: bool
+    moving_since: float | None
+    rows: tuple[str, ...]
+    pair_table: str | None  # the finished arms of the pair shown, as a markdown table
+    pair_arms: tuple[tuple[float, ...], ...]  # rC per step of each finished arm
+    controller: int | None
+    robot_state: str
+    estopped: bool
+    messages: dict[int, str]
+
+    @property
+    def plan(self) -> PixelAction | None:
+        """What Execute would send: the human's clicks, or the policy's proposal."""
+        return self.planned if self.actor == HUMAN else self.proposal
