@@ -230,6 +230,7 @@ class TrialEngine:
         self.last: Observation | None = None
         self.gate = BusyGate()
         self._writer: SessionWriter | None = None
+        self._outcome_pending = False  # the trial stopped but the disk refused its outcome
         self._state_lock = threading.RLock()
 
     @property
@@ -419,9 +420,15 @@ class TrialEngine:
             else:
                 trial.stop = trial.config.stop.stop(trial.steps, self.relative(coverage))
         if new_actor:
-            writer.update_header(actors=list(trial.actors))
+            try:
+                writer.update_header(actors=list(trial.actors))
+            except RecordError as error:
+                detail = f"step {step} is recorded, but its actor could not be added to the header ({error})"
+                self._outcome_pending = True  # whatever stops the trial, close writes its outcome
+                self.stop_trial(StopCode.FAULT, f"{detail} — the trial is stopped")
+                raise RecordError(f"{detail} — the trial is stopped") from None
         if trial.stop is not None:
-            writer.finish(self.outcome())
+            self._write_outcome()
         return record
 
     # --- acting --------------------------------------------------------------------------------
@@ -477,6 +484,8 @@ class TrialEngine:
         try:
             return self._record(observation, started, action, world, report, fault)
         except RecordError as error:
+            if self.trial is not None and self.trial.stop is not None:
+                raise  # the step is on record; what failed after it has stopped the trial already
             detail = f"the push happened; it could not be recorded ({error}) — the trial is stopped"
             self.stop_trial(StopCode.FAULT, detail)
             raise RecordError(detail) from None
@@ -514,11 +523,18 @@ class TrialEngine:
             if trial is None or trial.stop is not None:
                 return
             trial.stop = Stop(code, detail)
-        if self._writer is not None:
-            try:
-                self._writer.finish(self.outcome())
-            except RecordError:
-                pass  # the session stays readable without its outcome: a reader sees it was cut off
+        self._write_outcome()
+
+    def _write_outcome(self) -> None:
+        """The outcome into session.json; if the disk refuses it now, `close` tries again (until
+        then the session reads as cut off, which is what a reader should assume)."""
+        if self._writer is None:
+            return
+        try:
+            self._writer.finish(self.outcome())
+            self._outcome_pending = False
+        except RecordError:
+            self._outcome_pending = True
 
     def summary(self) -> dict[str, object]:
         """`mword trial`'s last stdout line (docs/ARCHITECTURE.md, "Commands")."""
@@ -556,6 +572,8 @@ class TrialEngine:
     def _end_trial(self, stop: Stop) -> None:
         if self.trial is not None:
             self.stop_trial(stop.code, stop.detail)
+            if self._outcome_pending:
+                self._write_outcome()
         if self._writer is not None:
             self._writer.close()
         with self._state_lock:

@@ -143,9 +143,12 @@ class SessionWriter:
     def append_step(self, record: StepRecord) -> None:
         line = _ENCODER.encode(record) + b"\n"
         try:
-            written = os.write(self._steps, line)
-            if written != len(line):
-                raise OSError(f"only {written} of {len(line)} bytes were written")
+            written = 0
+            while written < len(line):  # a short write is followed by the one that says why
+                done = os.write(self._steps, line[written:])
+                if done == 0:
+                    raise OSError(f"the disk took {written} of {len(line)} bytes and no more")
+                written += done
             os.fsync(self._steps)
         except OSError as error:
             with contextlib.suppress(OSError):

@@ -1,4 +1,4 @@
-"""mWORD perception: pure image processing, no I/O and no hardware (DESIGN.md contract 1)."""
+"""mWORD perception: pure image processing, no I/O and no hardware (docs/ARCHITECTURE.md, "Layers")."""
 
 from .errors import NoClothError, PerceptionError
 from .gabor import GaborConfig

@@ -66,7 +66,9 @@ def test_a_format_1_session_replays_exports_and_joins_a_bench(tmp_path):
     assert all(f.image.shape == (720, 720, 3) for f in frames)
     assert "end: flat: relative coverage 0.996" in step_facts(session, 2)
     page = export_html([V1], tmp_path / "v1.html").read_text()
-    assert "easy seed 0" in page and "v1-mword-easy-seed0" in page and page.count("data:image/jpeg;base64,") == 3
+    assert (
+        "easy seed 0" in page and "v1-mword-easy-seed0" in page and page.count("data:image/jpeg;base64,") == 3
+    )
 
     result = read_result(V1, "bench")
     assert result.stop.code is StopCode.FLAT and result.steps == 2 and result.reached_step == 2

@@ -38,7 +38,8 @@ class TrialSpec:
 
 
 def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = None) -> dict[str, Any]:
-    """Run one whole trial on the simulated world and return the engine's summary (contract 3)."""
+    """Run one whole trial on the simulated world and return the engine's summary
+    (docs/ARCHITECTURE.md, "Commands")."""
     from robot.sim.rig import open_sim_rig
 
     from ..engine import StopRule, TrialConfig, TrialEngine
