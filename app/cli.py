@@ -17,6 +17,8 @@ from perception.segmentation import parse_hsv
 from robot.image_files import read_image, write_image
 from robot.tasks import TASKS
 
+from .evaluation.seeds import DEFAULT_BENCH_SEEDS
+
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
     if (args.hsv_lo is None) != (args.hsv_hi is None):
@@ -283,7 +285,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies", default="mword,random", help=f"comma-separated of {names} (default mword,random)"
     )
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
-    p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
+    p.add_argument(
+        "--seeds",
+        default=DEFAULT_BENCH_SEEDS,
+        help=f"range (default {DEFAULT_BENCH_SEEDS}, evaluation seeds) or list 0,3,5; 0-999: development",
+    )
     p.add_argument("--max-steps", type=int, default=8, help="step budget per trial (default 8)")
     p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
     p.add_argument(

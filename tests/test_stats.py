@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from app.evaluation.analysis import compare, human_pairs
+from app.evaluation.analysis import compare, comparisons, human_pairs
 from app.evaluation.report import BenchReport, FailedTrial, Skipped, write_reports
 from app.evaluation.results import TrialResult
 from app.evaluation.stats import mean_ci, paired_difference, success_rate, time_to_criterion
@@ -182,3 +182,36 @@ def test_the_report_does_not_depend_on_the_order_trials_finished_in(tmp_path):
         )
         tables.append((tmp_path / name / "results.md").read_text())
     assert tables[0] == tables[1]
+
+
+def test_holm_adjusts_step_down_and_keeps_the_order():
+    from app.evaluation.stats import holm
+
+    assert holm([0.01, 0.04, 0.03]) == pytest.approx((0.03, 0.06, 0.06))
+    assert holm([0.5, 0.001]) == pytest.approx((0.5, 0.002))
+    assert holm([0.04, 0.03]) == pytest.approx((0.06, 0.06))  # monotone: never below an earlier one
+    assert holm([0.9, 0.8]) == (1.0, 1.0)  # capped at 1
+    assert holm([]) == ()
+
+
+def test_a_refused_trial_is_a_failure_in_the_criterion_curve_not_censored():
+    from app.evaluation.analysis import summarize
+
+    reached = [trial("a", "easy", s, [0.8, 0.9, 0.995], stop=StopCode.FLAT) for s in range(2)]
+    refused = [trial("a", "easy", s, [0.8, 0.85], stop=StopCode.REFUSED) for s in (2, 3)]
+    estopped = [trial("b", "easy", s, [0.8, 0.9, 0.995], stop=StopCode.FLAT) for s in range(2)]
+    estopped += [trial("b", "easy", s, [0.8, 0.85], stop=StopCode.ESTOP) for s in (2, 3)]
+    curve = summarize(reached + refused, "a", "easy", budget=8).to_criterion
+    assert curve.reached_by[-1] == pytest.approx(0.5)  # 2 of 4 ever reach it
+    censored = summarize(estopped, "b", "easy", budget=8).to_criterion
+    assert censored.reached_by[-1] == pytest.approx(1.0)  # stopped from outside at step 1: censored
+
+
+def test_failed_trials_are_named_in_the_comparison_and_holm_judges_the_verdict():
+    results = [trial("a", "easy", s, [0.8, 0.99 + 0.001 * s]) for s in range(6)]
+    results += [trial("b", "easy", s, [0.8, 0.9]) for s in range(6) if s != 4]
+    found = comparisons(results, ("a", "b"), ("easy",), "b", failed=[("b", "easy", 4), ("a", "hard", 1)])
+    (comparison,) = found
+    assert comparison.seeds == (0, 1, 2, 3, 5) and comparison.failed == ("seed 4: b failed",)
+    assert comparison.p == comparison.difference.p_value  # a family of one: Holm changes nothing
+    assert "1 seed(s) unpaired because a trial failed" in comparison.verdict()

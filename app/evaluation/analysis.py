@@ -8,6 +8,8 @@ else with the bench's trial on the human session's task and seed.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,6 +22,7 @@ from .stats import (
     PairedDifference,
     Proportion,
     TimeToCriterion,
+    holm,
     mean_ci,
     paired_difference,
     success_rate,
@@ -73,7 +76,9 @@ def summarize(results: Sequence[TrialResult], method: str, task: str, budget: in
         normalized_improvement=mean_ci(
             [r.normalized_improvement for r in rows if r.normalized_improvement is not None]
         ),
-        to_criterion=time_to_criterion([r.reached_step for r in rows], [r.steps for r in rows], budget),
+        to_criterion=time_to_criterion(
+            [r.reached_step for r in rows], [r.followed_until(budget) for r in rows], budget
+        ),
         refused=sum(r.refused for r in rows),
     )
 
@@ -85,6 +90,13 @@ class Comparison:
     task: str
     seeds: tuple[int, ...]
     difference: PairedDifference  # of final relative coverage, a − b
+    failed: tuple[str, ...] = ()  # seeds that could not be paired because an arm's trial failed
+    p_adjusted: float = math.nan  # Holm-adjusted across the report's comparisons
+
+    @property
+    def p(self) -> float:
+        """The p-value a verdict is judged by: Holm-adjusted once the family is known."""
+        return self.difference.p_value if math.isnan(self.p_adjusted) else self.p_adjusted
 
     def verdict(self) -> str:
         d = self.difference
@@ -92,16 +104,18 @@ class Comparison:
         if d.n < 2:
             return f"{where}: {d.n} paired seed(s), too few to say."
         ci, mean = d.difference.ci, d.difference.mean
-        clear = d.p_value < SIGNIFICANCE  # and the interval excludes 0: both, or it is not clear
+        clear = self.p < SIGNIFICANCE  # and the interval excludes 0: both, or it is not clear
         if clear and ci.low > 0:
             verb = f"{self.a} beats {self.b}"
         elif clear and ci.high < 0:
             verb = f"{self.a} does worse than {self.b}"
         else:
             verb = f"{self.a} does not clearly beat {self.b}"
+        failed = f"; {len(self.failed)} seed(s) unpaired because a trial failed" if self.failed else ""
         return (
             f"{verb} on {self.task}: {mean:+.3f} rC, 95 % CI [{ci.low:.3f}, {ci.high:.3f}], "
-            f"better on {d.wins}/{d.n} seeds (ties {d.ties}), Wilcoxon {format_p(d.p_value)}."
+            f"better on {d.wins}/{d.n} seeds (ties {d.ties}), Wilcoxon {format_p(d.p_value)}, "
+            f"Holm {format_p(self.p)}{failed}."
         )
 
 
@@ -131,8 +145,11 @@ def human_pairs(
     return pairs
 
 
-def compare(results: Sequence[TrialResult], a: str, b: str, task: str) -> Comparison | None:
-    """a − b in final rC over the seeds where both were measured; b may be the human."""
+def compare(
+    results: Sequence[TrialResult], a: str, b: str, task: str, failed: Sequence[tuple[str, str, int]] = ()
+) -> Comparison | None:
+    """a − b in final rC over the seeds where both were measured; b may be the human. `failed`
+    lists (policy, task, seed) trials that crashed: their seeds are named, not silently dropped."""
     if b == HUMAN:
         pairs = human_pairs(results, a, task)
     else:
@@ -144,17 +161,28 @@ def compare(results: Sequence[TrialResult], a: str, b: str, task: str) -> Compar
     difference = paired_difference(
         [pairs[s][0].relative_coverage for s in seeds], [pairs[s][1].relative_coverage for s in seeds]
     )
-    return Comparison(a, b, task, seeds, difference)
+    unpaired = tuple(
+        f"seed {seed}: {policy} failed"
+        for policy, where, seed in sorted(failed, key=lambda f: (f[2], f[0]))
+        if where == task and policy in (a, b) and seed not in pairs
+    )
+    return Comparison(a, b, task, seeds, difference, unpaired)
 
 
 def comparisons(
-    results: Sequence[TrialResult], policies: Sequence[str], tasks: Sequence[str], baseline: str
+    results: Sequence[TrialResult],
+    policies: Sequence[str],
+    tasks: Sequence[str],
+    baseline: str,
+    failed: Sequence[tuple[str, str, int]] = (),
 ) -> list[Comparison]:
-    """Every policy against the baseline, and every policy against the human where one played."""
+    """Every policy against the baseline, and every policy against the human where one played,
+    with Holm-adjusted p-values over the whole family."""
     found = []
     for task in tasks:
         for b in (baseline, HUMAN):
             for a in policies:
-                if a != b and (comparison := compare(results, a, b, task)) is not None:
+                if a != b and (comparison := compare(results, a, b, task, failed)) is not None:
                     found.append(comparison)
-    return found
+    adjusted = holm([c.difference.p_value for c in found])
+    return [dataclasses.replace(c, p_adjusted=p) for c, p in zip(found, adjusted, strict=True)]

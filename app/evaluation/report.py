@@ -27,6 +27,7 @@ from .analysis import (
     trial_order,
 )
 from .results import TrialResult
+from .seeds import seed_set
 from .stats import Estimate, Interval, mean_ci, time_to_criterion
 
 CSV_FIELDS = (
@@ -182,15 +183,15 @@ def table_markdown(report: BenchReport) -> str:
         "",
         "**Paired design:** every policy runs from the identical initial state per task and seed (the "
         "seeded simulated state is restored for each trial), so methods are compared seed by seed. "
-        f"Seeds {seeds} ({len(report.seeds)} per task), at most {budget} steps, criterion rC > {target}. "
+        f"Seeds {seeds} ({len(report.seeds)} per task) — {seed_set(report.seeds)} —, at most {budget} "
+        f"steps, criterion rC > {target}. "
         "Human sessions recorded in the console join by task and seed (a side-by-side pair first, else "
         f"the latest session), scored over the same {budget}-step budget.",
         "",
         "n: trials per task; rC = final coverage / flat-reference coverage; normalized improvement = "
         "(c − c0) / (c_flat − c0); intervals: 95 % bootstrap (BCa) of the mean, Wilson for the success "
-        "rate. Steps to criterion are censored where it was never met (Kaplan–Meier; '> N': fewer than "
-        "half reach it). 'refused': trials ended because the policy could not act (a refused or "
-        "impossible push).",
+        "rate. Median steps to criterion from the Kaplan–Meier curve below ('> N': fewer than half reach "
+        "it). 'refused': trials ended because the policy had no push the safety checks would execute.",
         "",
         "| Method | " + " | ".join(f"{t.capitalize()} {c}" for t in report.tasks for c in columns) + " |",
         "|---" * (1 + len(columns) * len(report.tasks)) + "|",
@@ -201,7 +202,11 @@ def table_markdown(report: BenchReport) -> str:
         lines.append(f"| {method} (n={n}) | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "## Reached the criterion by step k (Kaplan–Meier, censored at the last step taken)",
+        "## Reached the criterion by step k (Kaplan–Meier)",
+        "",
+        "A trial its policy ended — nothing executable left (refused) or the budget spent — counts as "
+        "not reaching the criterion at any step of the budget; only trials cut short from outside "
+        "(e-stop, fault, operator, shutdown) are censored where they stopped.",
         "",
         "| Method | Task | " + " | ".join(f"k={k}" for k in range(budget + 1)) + " |",
         "|---" * (budget + 3) + "|",
@@ -210,20 +215,24 @@ def table_markdown(report: BenchReport) -> str:
         if cell is not None:
             curve = " | ".join(f"{v:.2f}" for v in cell.to_criterion.reached_by)
             lines.append(f"| {method} | {task} | {curve} |")
-    found = comparisons(report.results, report.policies, report.tasks, report.baseline)
+    failed = [(f.policy, f.task, f.seed) for f in report.failed]
+    found = comparisons(report.results, report.policies, report.tasks, report.baseline, failed)
     lines += [
         "",
         f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})",
         "",
         f"A verdict says one method beats another only when the 95 % bootstrap CI of the mean difference "
-        f"excludes 0 and the Wilcoxon signed-rank p < {SIGNIFICANCE} (two-sided, ties dropped); with n "
-        "untied seeds the smallest possible p is 2/2ⁿ (0.125 at 4 seeds, 0.002 at 10).",
+        f"excludes 0 and the Wilcoxon signed-rank p, Holm-adjusted over the {len(found)} comparisons "
+        f"below, is < {SIGNIFICANCE} (two-sided, ties dropped); with n untied seeds the smallest "
+        "possible p is 2/2ⁿ (0.125 at 4 seeds, 0.002 at 10). Seeds where an arm's trial failed are "
+        "named in the last column, never silently dropped.",
         "",
     ]
     if found:
         lines += [
-            "| Task | a − b | pairs | mean difference [95 % CI] | wins / ties / losses | Wilcoxon p |",
-            "|---|---|---|---|---|---|",
+            "| Task | a − b | pairs | mean difference [95 % CI] | wins / ties / losses | Wilcoxon p "
+            "| Holm p | unpaired (failed) |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         lines += [_comparison_row(c) for c in found]
         lines += ["", "**Verdicts**", ""] + [f"- {c.verdict()}" for c in found]
@@ -232,8 +241,8 @@ def table_markdown(report: BenchReport) -> str:
     if report.failed:
         lines += [
             "",
-            f"## Failed trials ({len(report.failed)}; not in the statistics, rerun by the next bench "
-            "with this --out)",
+            f"## Failed trials ({len(report.failed)}; named in the comparisons above, rerun by the "
+            "next bench with this --out)",
             "",
         ] + [f"- {f.policy} {f.task} seed {f.seed}: {f.error}" for f in report.failed]
     if report.skipped:
@@ -251,7 +260,8 @@ def _comparison_row(c: Comparison) -> str:
     d = c.difference
     return (
         f"| {c.task} | {c.a} − {c.b} | {d.n} | {d.difference.mean:+.3f}{_ci(d.difference.ci)} | "
-        f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} |"
+        f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} | {format_p(c.p)} | "
+        f"{'; '.join(c.failed) or '–'} |"
     )
 
 
@@ -303,7 +313,7 @@ def plot_coverage(report: BenchReport, path: Path) -> None:
                     alpha=0.2,
                 )
             curve = time_to_criterion(
-                [r.reached_step for r in rows], [r.steps for r in rows], budget
+                [r.reached_step for r in rows], [r.followed_until(budget) for r in rows], budget
             ).reached_by
             bottom.step(steps, curve, where="post", color=line.get_color(), label=method)
         top.axhline(report.target, color="grey", linestyle="--", linewidth=0.8)

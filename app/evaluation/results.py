@@ -41,6 +41,15 @@ class TrialResult:
     def refused(self) -> bool:
         return self.stop.refused
 
+    def followed_until(self, budget: int) -> int:
+        """The last step this trial counts as observed for the criterion. A trial its policy ended
+        (nothing executable left, or the budget spent) never reaches the criterion within the budget:
+        a failure through step `budget`, not a trial that might have got there. Only a trial cut
+        short from outside (e-stop, fault, operator, shutdown) is censored where it stopped."""
+        if self.stop.code in (StopCode.REFUSED, StopCode.STEP_LIMIT, StopCode.FLAT):
+            return max(budget, self.steps)
+        return self.steps
+
 
 def recorded_stop_rule(header: SessionHeader) -> tuple[float, int | None]:
     """The session's (rC target, step budget) as recorded in its config; the budget may be absent."""

@@ -135,6 +135,18 @@ class PairedDifference:
         return self.wins + self.ties + self.losses
 
 
+def holm(p_values: Sequence[float]) -> tuple[float, ...]:
+    """Holm–Bonferroni adjusted p-values (step-down, monotone, capped at 1): a family of
+    comparisons in one report keeps its chance of any false verdict at the stated level."""
+    order = sorted(range(len(p_values)), key=lambda i: p_values[i])
+    adjusted = [1.0] * len(p_values)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p_values) - rank) * p_values[i]))
+        adjusted[i] = running
+    return tuple(adjusted)
+
+
 def paired_difference(a: Sequence[float], b: Sequence[float]) -> PairedDifference:
     if len(a) != len(b):
         raise ValueError(f"paired samples differ in length: {len(a)} and {len(b)}")
