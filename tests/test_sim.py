@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import threading
 
 import mujoco
 import numpy as np
@@ -178,21 +177,66 @@ def test_refused_targets_move_nothing(sim, easy_state, point, direction, distanc
     assert np.array_equal(world.get_state(), before)
 
 
-def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim, easy_state):
+class EStopAt:
+    """Presses the e-stop from inside MuJoCo's step (its control callback, `mjcb_control`) the
+    first time the finger centre is `distance` m along the drag from `start`: the e-stop lands at
+    a known physics step, however fast or loaded the machine is — no timer races the push."""
+
+    def __init__(self, robot: SimRobot, start: np.ndarray, direction: np.ndarray, distance: float):
+        self.robot, self.start, self.direction, self.distance = robot, start, direction, distance
+        self.time: float | None = None  # sim time of the step the e-stop came in
+        self.finger: np.ndarray | None = None
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        finger = data.qpos[self.robot.world._finger_qpos : self.robot.world._finger_qpos + 3]
+        if self.time is None and (finger[:2] - self.start) @ self.direction >= self.distance:
+            self.time, self.finger = float(data.time), finger.copy()
+            self.robot.stop()
+
+    def __enter__(self) -> "EStopAt":
+        mujoco.set_mjcb_control(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        mujoco.set_mjcb_control(None)
+
+
+def test_e_stop_ends_the_drag_within_one_physics_step_then_lifts(sim, easy_state):
     world, camera, robot = sim
     world.set_state(easy_state)
     push, _ = mword_push(world, camera)
-    point = push.point
-    timer = threading.Timer(0.25, robot.stop)
-    timer.start()
-    report = robot.push(Push.of(point, push.direction, 0.2))
-    timer.join()
-    dragged = np.linalg.norm(np.subtract(report.end[:2], point[:2]))
-    assert dragged < 0.15
-    assert report.stopped and "e-stop" in report.message and "stopped" in robot.state()
-    with pytest.raises(TargetRefused, match="e-stop"):
-        robot.push(Push.of(point, push.direction, 0.05))
-    robot.reset_stop()
+    push = Push.of(push.point, push.direction, 0.15)
+    direction = np.asarray(push.direction[:2], float)
+    began = float(world.data.time)
+    try:
+        with EStopAt(robot, np.asarray(push.point[:2]), direction, 0.03) as e_stop:
+            report = robot.push(push)
+    finally:
+        robot.reset_stop()
+    assert e_stop.time is not None and e_stop.finger is not None
+    dt = world.model.opt.timestep
+    # The step the e-stop came in finishes; then only the lift (0.12 s) and the settle (0.2 s) run.
+    assert report.sim_time_s == pytest.approx(e_stop.time + dt - began + 0.12 + 0.2, abs=dt / 2)
+    assert report.stopped and report.message.startswith("stopped by the e-stop mid-drag at (")
+    assert np.linalg.norm(np.subtract(report.end, e_stop.finger)) < robot.drag_speed * 2 * dt
+    along = (np.asarray(report.end[:2]) - push.point[:2]) @ direction
+    assert 0.03 <= along < 0.035  # where it stopped, not the planned 0.15 m
+    assert f"({report.end[0]:.3f}, {report.end[1]:.3f}) m" in report.message
+
+
+def test_an_e_stop_refuses_new_pushes_until_released(sim, easy_state):
+    world, camera, robot = sim
+    world.set_state(easy_state)
+    push, _ = mword_push(world, camera)
+    robot.stop()
+    try:
+        assert "stopped" in robot.state()
+        before = world.get_state()
+        with pytest.raises(TargetRefused, match="e-stop"):
+            robot.push(push)
+        assert np.array_equal(world.get_state(), before)
+    finally:
+        robot.reset_stop()
     assert robot.state() == "idle"
 
 

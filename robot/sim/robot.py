@@ -4,6 +4,8 @@ Targets are checked by the same `PushGuard` as on the Franka backend — the wor
 table plane, then panda-py's offline IK with the tool pointing down — before the finger moves.
 The world frame is the Panda base frame, so the same numbers mean the same place on both
 backends. The sim presses with a capped force rather than a depth, so its guard has no press depth.
+The e-stop ends the press–drag within one physics step (`SimWorld.simulate`'s `until`); the
+finger then lifts where it stopped, and the report says so and where.
 """
 
 from __future__ import annotations
@@ -66,13 +68,16 @@ class SimRobot:
             self.world.check_sane()
             stopped = self.estopped()
             self._state = "stopped (e-stop)" if stopped else "idle"
+            end = path[-1]  # where the drag ended: where the e-stop caught the finger, if it did
             return PushReport(
                 start=push.point,
-                end=path[-1],
+                end=end,
                 stopped=stopped,
                 duration_s=time.perf_counter() - wall,
                 sim_time_s=float(self.world.data.time - sim),
-                message="stopped by the e-stop mid-drag" if stopped else "pushed",
+                message=f"stopped by the e-stop mid-drag at ({end[0]:.3f}, {end[1]:.3f}) m"
+                if stopped
+                else "pushed",
             )
         except SimExploded as error:
             self._state = f"fault: {error}"

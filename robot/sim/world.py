@@ -120,14 +120,25 @@ class SimWorld:
             raise SimExploded("a cloth vertex left the table surface; reset the task")
 
     # --- stepping ------------------------------------------------------------------------
-    def simulate(self, seconds: float, on_step: Callable[[int], None] | None = None) -> None:
-        """Advance physics; `on_step(i)` may change controls before each step.
+    def simulate(
+        self,
+        seconds: float,
+        on_step: Callable[[int], None] | None = None,
+        until: threading.Event | None = None,
+    ) -> bool:
+        """Advance physics; `on_step(i)` may change controls before each step. Once `until` is
+        set no further step starts (the one running finishes), so an e-stop ends the motion
+        within one physics step. True if every step ran.
 
         Ends with mj_forward so positions, contacts and renders describe the state reached
         (after mj_step they lag it by one step), exactly as after `set_state`.
         """
         steps = max(1, int(round(seconds / self.model.opt.timestep)))
+        completed = True
         for i in range(steps):
+            if until is not None and until.is_set():
+                completed = False
+                break
             with self.lock:
                 if on_step is not None:
                     on_step(i)
@@ -138,6 +149,7 @@ class SimWorld:
         with self.lock:
             mujoco.mj_forward(self.model, self.data)
             self.version += 1
+        return completed
 
     def teleport_finger(self, position: tuple[float, float, float] | np.ndarray) -> None:
         with self.lock:
@@ -175,9 +187,11 @@ class SimWorld:
     ) -> list[tuple[float, float, float]]:
         """Press at start with the capped force, drag to end at `speed` m/s, lift. Returns the
         finger path sampled along the drag and records the finger centre's lowest z in
-        `last_lowest_z`. Stops early if `stop_requested` is set, unless `honour_stop` is False
-        (the task builder: a state it builds must be the whole recipe, never a stopped half)."""
+        `last_lowest_z`. An e-stop (`stop_requested`) ends the press or drag within one physics
+        step — the finger holds where it is, then lifts — unless `honour_stop` is False (the task
+        builder: a state it builds must be the whole recipe, never a stopped half)."""
         start_xy, end_xy = np.asarray(start_xy, float), np.asarray(end_xy, float)
+        stop = self.stop_requested if honour_stop else None
         above = self.clear_height()
         self.teleport_finger((start_xy[0], start_xy[1], self.touch_height(start_xy)))
         press_target = -0.05  # below the table: the capped force, not the target, sets the press
@@ -189,23 +203,21 @@ class SimWorld:
         def track(_: int) -> None:
             lowest[0] = min(lowest[0], float(self.data.qpos[z_index]))
 
-        self.simulate(press_time, track)
         drag_steps = max(1, int(np.linalg.norm(end_xy - start_xy) / speed / self.model.opt.timestep))
         path: list[tuple[float, float, float]] = []
 
         def ramp(i: int) -> None:
             track(i)
-            if honour_stop and self.stop_requested.is_set():
-                return
             target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
             self.data.ctrl[0:2] = target
             if i % 5 == 0:
                 path.append(_xyz(self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
 
-        self.simulate(drag_steps * self.model.opt.timestep, ramp)
+        if self.simulate(press_time, track, stop):
+            self.simulate(drag_steps * self.model.opt.timestep, ramp, stop)
         self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
         path.append(_xyz(self.finger_position()))
-        with self.lock:
+        with self.lock:  # hold x, y where the finger is (an e-stopped drag does not run on), lift
             self.data.ctrl[0:2] = self.finger_position()[:2]
             self.data.ctrl[2] = above
         self.simulate(lift_time)
