@@ -19,8 +19,11 @@ The e-stop sets a flag the control loop reads every tick and calls `Robot.stop()
 e-stop ended is reported as stopped (with where the finger is), never as a fault, and its pending
 error is consumed so it cannot fail the next push.
 
-Frames: positions are the finger-ball centre in the base frame; the flange sits `finger_length`
-above it (tool pointing down: quaternion xyzw [1, 0, 0, 0] at yaw 0 — panda-py is scalar-last).
+Frames (`robot.franka_frames`, the one place that converts): positions are the finger-ball centre
+in the base frame, `flange_to_ball` along the flange's z; what libfranka reports and commands is
+Desk's end effector (`F_T_EE` on the flange), which the config names and the connect checks
+against the robot's state; panda-py's IK solves for the Franka Hand's tool point. The tool points
+down (panda-py quaternions are scalar-last).
 """
 
 from __future__ import annotations
@@ -37,12 +40,15 @@ import numpy as np
 
 from perception.errors import ConfigError
 
+from .franka_frames import FRANKA_HAND_F_T_EE, HAND_TCP_OFFSET, ToolFrames, describe, pose_from_column_major
 from .geometry import TableGeometry, quaternion_xyzw
 from .protocols import DeviceUnavailable, Push, PushReport, RobotFault, TargetRefused
 from .workspace import MAX_PRESS_DEPTH, PandaReach, PushGuard, Workspace
 
 SETTLE_S = 0.5  # the control loop runs this long past the trajectory so the impedance settles
 CONTACT_TOLERANCE = 1e-4  # m: a streamed target this close to the pressed height is in contact
+# The default finger: held in the Franka Hand, its ball centre 0.16 m below the hand's tool point.
+FINGER_IN_HAND = HAND_TCP_OFFSET + 0.16
 
 
 def _default_home() -> tuple[float, ...]:
@@ -82,7 +88,11 @@ class FrankaConfig:
     workspace_lower: tuple[float, float, float] = (0.25, -0.35, 0.0)
     workspace_upper: tuple[float, float, float] = (0.80, 0.35, 0.45)
     home_joints: tuple[float, ...] = field(default_factory=_default_home)
-    finger_length: float = 0.16
+    # The ball centre's distance from the flange face along the flange's z (measure it: README).
+    flange_to_ball: float = FINGER_IN_HAND
+    # Desk's end effector on the flange, libfranka's F_T_EE (= F_T_NE · NE_T_EE), 16 numbers
+    # column-major as the robot state reports it; checked against the robot at connect.
+    F_T_EE: tuple[float, ...] = FRANKA_HAND_F_T_EE
     finger_radius: float = 0.02
     table_z: float = 0.0
     cloth_thickness: float = 0.003
@@ -104,7 +114,8 @@ class FrankaConfig:
         if not self.hostname.strip():
             raise ConfigError("Franka config: hostname is empty; give the control unit's address")
         Workspace(self.workspace_lower, self.workspace_upper)  # raises ConfigError for a bad box
-        _check_range("finger_length", self.finger_length, 0.02, 0.40, "m")
+        _check_range("flange_to_ball", self.flange_to_ball, 0.02, 0.50, "m")
+        _check_frame("F_T_EE", self.F_T_EE)
         _check_range("finger_radius", self.finger_radius, 0.002, 0.05, "m")
         _check_range("table_z", self.table_z, -0.30, 0.50, "m")
         _check_range("cloth_thickness", self.cloth_thickness, 0.0, 0.02, "m")
@@ -139,6 +150,10 @@ class FrankaConfig:
         return Workspace(self.workspace_lower, self.workspace_upper)
 
     @property
+    def frames(self) -> ToolFrames:
+        return ToolFrames(pose_from_column_major(self.F_T_EE), self.flange_to_ball)
+
+    @property
     def table(self) -> TableGeometry:
         return TableGeometry(self.table_z, self.cloth_thickness, self.finger_radius)
 
@@ -158,10 +173,33 @@ class FrankaConfig:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise ConfigError(f"{path}: cannot read the Franka config ({error})") from None
+        if isinstance(data, dict) and "finger_length" in data:
+            raise ConfigError(
+                f"{path}: finger_length is gone (it was measured from panda-py's hand tool point, "
+                "whatever Desk's end effector); give flange_to_ball, the ball centre's distance from the "
+                "flange face, and F_T_EE, Desk's end effector (README, robot section)"
+            )
         return convert(data, cls, source=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _check_frame(name: str, values: tuple[float, ...]) -> None:
+    """ConfigError unless `values` is a rigid transform as libfranka writes one (16, column-major)."""
+    if len(values) != 16 or not np.all(np.isfinite(values)):
+        raise ConfigError(f"Franka config: {name} needs 16 finite numbers (a 4×4 transform, column-major)")
+    pose = pose_from_column_major(values)
+    rotation = pose[:3, :3]
+    if (
+        not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-6)
+        or not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-3)
+        or np.linalg.det(rotation) < 0
+    ):
+        raise ConfigError(
+            f"Franka config: {name} is not a rigid transform (16 numbers column-major: the rotation's "
+            "columns first, then the translation, then 1, as libfranka's RobotState prints it)"
+        )
 
 
 def connect_panda(hostname: str, timeout_s: float, progress: Callable[[str], None]) -> Any:
@@ -199,17 +237,17 @@ def connect_panda(hostname: str, timeout_s: float, progress: Callable[[str], Non
 
 @dataclass(frozen=True)
 class PushPlan:
-    """What a push will command: finger-centre targets, the flange path, the joint solutions."""
+    """What a push will command: finger-centre targets, Desk's EE path, the joint solutions."""
 
     push: Push
     targets: np.ndarray  # finger centre: above start, pressed start, pressed end, above end
     joint_solutions: list[np.ndarray]
-    orientation_xyzw: np.ndarray  # tool down at the yaw the reach check found
-    flange_path: np.ndarray  # the targets with the flange `finger_length` above each
+    orientation_xyzw: np.ndarray  # Desk's EE with the tool down at the yaw the reach check found
+    ee_path: np.ndarray  # the EE positions (O_T_EE) that put the ball centre on the targets
 
     @property
-    def approach_flange(self) -> np.ndarray:
-        return self.flange_path[0]
+    def approach_ee(self) -> np.ndarray:
+        return self.ee_path[0]
 
     @property
     def q_nullspace(self) -> np.ndarray:
@@ -229,8 +267,11 @@ class FrankaRobot:
         says what it is doing through `progress`); `impedance_controller(impedance=...)` makes the
         drag's controller (default `panda_py.controllers.CartesianImpedance`)."""
         self.config = config
+        self.frames = config.frames
         self._impedance_controller = impedance_controller
-        self.reach = PandaReach(finger_length=config.finger_length, q_reference=np.array(config.home_joints))
+        self.reach = PandaReach(
+            finger_length=self.frames.hand_to_ball, q_reference=np.array(config.home_joints)
+        )
         self.guard = PushGuard(config.workspace, config.table, self.reach, config.lift, config.press_depth)
         self._stop = threading.Event()
         self._busy = threading.Lock()
@@ -246,6 +287,7 @@ class FrankaRobot:
                 f"no Franka reachable at {config.hostname} ({error}); check the network cable, that FCI "
                 "is enabled in Desk and the brakes are open, or run without --backend franka"
             ) from error
+        self._check_frames()
         robot = self.panda.get_robot()
         robot.set_collision_behavior(
             list(config.torque_thresholds),
@@ -255,14 +297,27 @@ class FrankaRobot:
         )
         self._state = "idle"
 
+    def _check_frames(self) -> None:
+        """Refuse to start if Desk's end effector is not the one the config names: every pose
+        libfranka reports and commands is that frame, so a mismatch puts the finger off by it."""
+        robot_F_T_EE = pose_from_column_major(self.panda.get_state().F_T_EE)
+        if not self.frames.matches(robot_F_T_EE):
+            values = ", ".join(f"{v:.4g}" for v in robot_F_T_EE.ravel(order="F"))
+            raise ConfigError(
+                f"Franka config: the robot's end-effector frame F_T_EE (Desk's, {describe(robot_F_T_EE)}) "
+                f"is not the config's F_T_EE ({describe(self.frames.F_T_EE)}); set Desk's end effector to "
+                f"the config's, or F_T_EE in the config to the robot's [{values}] (README, robot section)"
+            )
+
     # --- planning (no motion) --------------------------------------------------------------
     def plan_push(self, push: Push) -> PushPlan:
         if self._stop.is_set():
             raise TargetRefused("the e-stop is engaged: release it before sending a push")
         reach = self.guard.check(push)
         targets = self.guard.targets(push)
-        flange_path = targets + [0.0, 0.0, self.config.finger_length]
-        return PushPlan(push, targets, reach.joint_solutions, quaternion_xyzw(reach.rotation), flange_path)
+        ee = [self.frames.ee_for_hand(self.reach.flange_pose(t, reach.yaw)) for t in targets]
+        ee_path = np.array([pose[:3, 3] for pose in ee])
+        return PushPlan(push, targets, reach.joint_solutions, quaternion_xyzw(ee[0][:3, :3]), ee_path)
 
     def check_push(self, push: Push) -> None:
         self.plan_push(push)
@@ -314,8 +369,7 @@ class FrankaRobot:
 
     def finger_position(self) -> tuple[float, float, float]:
         """Where the finger-ball centre is now (from the robot state)."""
-        pose = np.asarray(self.panda.get_pose(), float)
-        x, y, z = pose[:3, 3] + pose[:3, 2] * self.config.finger_length
+        x, y, z = self.frames.ball_from_ee(np.asarray(self.panda.get_pose(), float))
         return float(x), float(y), float(z)
 
     def _drag(self, plan: PushPlan) -> tuple[float, float, float] | None:
@@ -324,12 +378,12 @@ class FrankaRobot:
         from panda_py import controllers, motion
 
         trajectory = motion.CartesianTrajectory(
-            list(plan.flange_path),
-            [plan.orientation_xyzw] * len(plan.flange_path),
+            list(plan.ee_path),
+            [plan.orientation_xyzw] * len(plan.ee_path),
             speed_factor=self.config.drag_speed_factor,
         )
         duration = trajectory.get_duration()
-        contact_z = plan.flange_path[1][2] + CONTACT_TOLERANCE
+        contact_z = plan.ee_path[1][2] + CONTACT_TOLERANCE  # the EE sits a fixed offset above the ball
         controller = (self._impedance_controller or controllers.CartesianImpedance)(
             impedance=self.config.impedance
         )
@@ -364,7 +418,7 @@ class FrankaRobot:
             approached = not self._stop.is_set() and self._moved(  # an e-stop since the check: no motion
                 "moving above the operation point",
                 self.panda.move_to_pose(
-                    [plan.approach_flange],
+                    [plan.approach_ee],
                     [plan.orientation_xyzw],
                     speed_factor=self.config.move_speed_factor,
                 ),
@@ -378,8 +432,14 @@ class FrankaRobot:
                 )
                 return self._report(plan, self.finger_position(), True, message, started)
             homed = self._go_home()
-            message = "pushed" if homed else "pushed; the e-stop stopped the return to the observation pose"
-            return self._report(plan, contact_end or self.finger_position(), not homed, message, started)
+            if not homed:
+                message = "pushed; the e-stop stopped the return to the observation pose"
+            elif self._stop.is_set():  # libfranka's stop() failed and the move ran on
+                message = "pushed; the e-stop came during the return to the observation pose"
+            else:
+                message = "pushed"
+            stopped = not homed or self._stop.is_set()
+            return self._report(plan, contact_end or self.finger_position(), stopped, message, started)
         finally:
             self._busy.release()
 
@@ -402,7 +462,7 @@ class FrankaRobot:
         try:
             self.panda.get_robot().stop()
         except RuntimeError:
-            pass  # nothing was moving
+            pass  # nothing was moving, or libfranka could not send it: the control loop reads the flag
 
     def estopped(self) -> bool:
         return self._stop.is_set()
@@ -429,24 +489,24 @@ class FrankaRobot:
             raise TargetRefused("the e-stop is engaged: release it before moving the robot")
         pose = np.asarray(base_T_flange, float)
         p = pose[:3, 3]
-        self.config.workspace.check(
-            p + pose[:3, 2] * self.config.finger_length, "the finger at a calibration view"
-        )
-        if self.reach.solve_flange(pose) is None:
+        self.config.workspace.check(self.frames.ball_from_flange(pose), "the finger at a calibration view")
+        if self.reach.solve_flange(self.frames.hand_from_flange(pose)) is None:
             raise TargetRefused(
                 f"flange pose at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is out of the Panda's reach "
                 "within its joint limits"
             )
+        ee = self.frames.ee_from_flange(pose)
         self._moved(
             "moving to a calibration view",
             self.panda.move_to_pose(
-                [p], [quaternion_xyzw(pose[:3, :3])], speed_factor=self.config.move_speed_factor
+                [ee[:3, 3]], [quaternion_xyzw(ee[:3, :3])], speed_factor=self.config.move_speed_factor
             ),
         )
 
     def base_T_tool(self) -> np.ndarray:
-        """The flange pose now (4×4), for the eye-in-hand camera chain."""
-        return np.asarray(self.panda.get_pose(), float)
+        """The flange pose now (4×4), for the eye-in-hand camera chain: the flange, not Desk's EE,
+        so a change of Desk's end-effector setting cannot move the camera."""
+        return self.frames.flange_from_ee(np.asarray(self.panda.get_pose(), float))
 
     def state(self) -> str:
         return self._state

@@ -96,7 +96,9 @@ class ReachPlan:
 
 @dataclass
 class PandaReach:
-    """Offline IK for the finger centre: flange = ball centre + `finger_length` straight up."""
+    """Offline IK for the finger centre. panda-py's IK solves for the Franka Hand's tool point
+    (`robot.franka_frames`), which sits `finger_length` straight above the ball centre; the
+    poses named "flange" here are that frame."""
 
     finger_length: float = 0.16
     q_reference: np.ndarray = field(default_factory=_default_reference)

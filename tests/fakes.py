@@ -12,13 +12,19 @@ stand-in counted a context's time from construction, and a drag that never ran l
 - `move_to_pose` / `move_to_joint_position` / `start_controller` stop the running controller and
   run `recover()` first; the moves return False after a libfranka error (left pending) or when
   told to settle short (no error, as panda-py does outside its success threshold).
-- `get_robot().stop()` preempts a running controller or move: its error becomes pending.
+- `get_robot().stop()` preempts a running controller or move: its error becomes pending; told to
+  (`stop_fails`), it raises a libfranka error and preempts nothing, as when the command is lost.
 - `recover()` runs automatic error recovery only when the robot is in error, and can be told to fail.
-Every commanded target is recorded in `commands` (flange position + scalar-last quaternion):
-each `set_control` of the impedance controller, each `move_to_pose` waypoint, each joint move
-(through `panda_py.fk`). While a controller runs, the flange follows its latest target with a
-first-order lag and cannot go below `floor_z` (the cloth under the finger), so "where the finger
-is" differs from "where it was told to be", as on the arm.
+- Frames as on the arm: the stand-in moves a physical flange with a finger ball `flange_to_ball`
+  along its z; `get_pose()` / `get_position()` report Desk's end effector (`O_T_EE` = flange ·
+  `F_T_EE`), and `move_to_pose` and the impedance controller's targets are that frame too;
+  `get_state()` reports `F_T_EE` (column-major, as panda-py's `RobotState` binding, which has no
+  F_T_NE or NE_T_EE) and `O_T_EE`. `panda_py.fk` gives the Franka Hand's tool point.
+Every commanded target is recorded in `commands` (the EE position + scalar-last quaternion sent,
+and where it puts the ball): each `set_control` of the impedance controller, each `move_to_pose`
+waypoint, each joint move (through `panda_py.fk`). While a controller runs, the flange follows
+its latest target with a first-order lag and the ball cannot go below `floor_z` (the cloth under
+the finger), so "where the finger is" differs from "where it was told to be", as on the arm.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ import panda_py
 from panda_py import constants, controllers
 
 from robot.calibration import Chessboard
+from robot.franka import FINGER_IN_HAND
+from robot.franka_frames import F_T_HAND, FRANKA_HAND_F_T_EE, pose_from_column_major
 from robot.geometry import CameraIntrinsics, invert_pose, make_pose, quaternion_xyzw
 
 EPOCH_CLOCK_US = (
@@ -41,6 +49,7 @@ EPOCH_CLOCK_US = (
 TRACKING_TAU_S = 0.02  # the flange's lag behind the impedance target
 START_POSE = np.asarray(constants.JOINT_POSITION_START, float)  # panda-py's default nullspace target
 STOP_MESSAGE = "libfranka: Move command aborted: motion stopped by Robot::stop() (stand-in)"
+STOP_FAILED = "libfranka: Stop command rejected: connection lost (stand-in)"
 
 
 def rotation_from_xyzw(q: np.ndarray) -> np.ndarray:
@@ -56,16 +65,23 @@ def rotation_from_xyzw(q: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Command:
-    """One commanded flange target: `kind` is set_control, move_to_pose or move_to_joint_position."""
+    """One commanded target: `kind` is set_control, move_to_pose or move_to_joint_position;
+    `position` and `orientation_xyzw` are Desk's EE as sent, `ball` where that puts the ball."""
 
     kind: str
     position: np.ndarray
     orientation_xyzw: np.ndarray
+    ball: np.ndarray
     tick: int | None = None  # the context tick it was sent in (set_control only)
 
-    def finger(self, finger_length: float) -> np.ndarray:
-        """The finger-ball centre this flange target puts `finger_length` along the tool's z."""
-        return self.position + rotation_from_xyzw(self.orientation_xyzw)[:, 2] * finger_length
+
+@dataclass(frozen=True)
+class FakeRobotState:
+    """The fields of panda-py's `libfranka.RobotState` the backend reads (16 numbers column-major)."""
+
+    O_T_EE: list[float]
+    F_T_EE: list[float]
+    EE_T_K: list[float]
 
 
 class FakeContext:
@@ -111,6 +127,8 @@ class FakeLibfrankaRobot:
 
     def stop(self) -> None:
         self._panda.log.append(("robot.stop",))
+        if self._panda.stop_fails:
+            raise RuntimeError(STOP_FAILED)
         self._panda.preempt()
 
 
@@ -125,15 +143,17 @@ class RecordingImpedance(controllers.CartesianImpedance):
     def set_control(self, position: Any, orientation: Any, q_nullspace: Any = START_POSE) -> None:
         super().set_control(position, orientation, q_nullspace)
         self.target = (np.array(position, float), np.array(orientation, float))
-        self._panda.commands.append(Command("set_control", *self.target, tick=self._panda.context_ticks))
+        self._panda.commands.append(self._panda.command("set_control", *self.target))
 
 
 class FakePanda:
     """Stands in for `panda_py.Panda` (see the module docstring). Options: `move_to_pose_result`
     and `homing_result` are "ok", "short" (False, no error) or "error" (False, error pending);
-    `recovery_fails`; `floor_z` (lowest flange height the cloth lets the arm reach); `at_tick`
-    {tick: action} run at that tick of a control loop and `during_move` {kind: action} while a
-    move runs — e.g. an e-stop from the console's thread, or `inject_control_error`."""
+    `recovery_fails`; `stop_fails` (libfranka's stop() raises and stops nothing); `F_T_EE` (Desk's
+    end effector, column-major) and `flange_to_ball` (the physical finger); `floor_z` (lowest
+    ball-centre height the cloth lets the arm reach); `at_tick` {tick: action} run at that tick of
+    a control loop and `during_move` {kind: action} while a move runs — e.g. an e-stop from the
+    console's thread, or `inject_control_error`."""
 
     def __init__(
         self,
@@ -141,19 +161,24 @@ class FakePanda:
         move_to_pose_result: str = "ok",
         homing_result: str = "ok",
         recovery_fails: bool = False,
+        stop_fails: bool = False,
+        F_T_EE: tuple[float, ...] = FRANKA_HAND_F_T_EE,
+        flange_to_ball: float = FINGER_IN_HAND,
         floor_z: float | None = None,
     ) -> None:
         self.hostname = hostname
         self.move_to_pose_result, self.homing_result = move_to_pose_result, homing_result
-        self.recovery_fails, self.floor_z = recovery_fails, floor_z
+        self.recovery_fails, self.stop_fails, self.floor_z = recovery_fails, stop_fails, floor_z
+        self.F_T_EE, self.flange_to_ball = pose_from_column_major(F_T_EE), flange_to_ball
         self.at_tick: dict[int, Callable[[], None]] = {}
         self.during_move: dict[str, Callable[[], None]] = {}
         self.log: list[tuple[Any, ...]] = [("connect", hostname)]
         self.commands: list[Command] = []
         self.clock_us = EPOCH_CLOCK_US
         self.context_ticks = 0
-        self.position = np.array([0.307, 0.0, 0.487])
-        self.orientation = np.array([1.0, 0.0, 0.0, 0.0])
+        start = panda_py.fk(START_POSE) @ invert_pose(F_T_HAND)
+        self.position = start[:3, 3]  # the physical flange
+        self.orientation = quaternion_xyzw(start[:3, :3])
         self.controller: RecordingImpedance | None = None
         self.running = False  # the control thread is alive
         self.moving: str | None = None
@@ -176,15 +201,36 @@ class FakePanda:
         return RecordingImpedance(self, **kwargs)
 
     # --- the robot's side ----------------------------------------------------------------------
+    def flange_for(self, position: np.ndarray, orientation_xyzw: np.ndarray) -> np.ndarray:
+        """The flange pose that puts Desk's EE at this pose (what the arm does with a target)."""
+        return make_pose(rotation_from_xyzw(orientation_xyzw), position) @ invert_pose(self.F_T_EE)
+
+    def ball_of(self, base_T_flange: np.ndarray) -> np.ndarray:
+        return base_T_flange[:3, 3] + base_T_flange[:3, 2] * self.flange_to_ball
+
+    def command(self, kind: str, position: np.ndarray, orientation_xyzw: np.ndarray) -> Command:
+        ball = self.ball_of(self.flange_for(position, orientation_xyzw))
+        tick = self.context_ticks if kind == "set_control" else None
+        return Command(kind, np.asarray(position, float), np.asarray(orientation_xyzw, float), ball, tick)
+
+    def ball(self) -> np.ndarray:
+        """Where the finger ball is now."""
+        return self.ball_of(make_pose(rotation_from_xyzw(self.orientation), self.position))
+
+    def _settle_at(self, base_T_flange: np.ndarray) -> None:
+        self.position, self.orientation = base_T_flange[:3, 3].copy(), quaternion_xyzw(base_T_flange[:3, :3])
+
     def advance(self, seconds: float) -> None:
         """Time passes; a running controller pulls the flange towards its target."""
         self.clock_us += round(seconds * 1e6)
         if self.running and self.controller is not None and self.controller.target is not None:
-            target, orientation = self.controller.target
-            self.position = self.position + (target - self.position) * (1 - np.exp(-seconds / TRACKING_TAU_S))
-            self.orientation = orientation
+            goal = self.flange_for(*self.controller.target)
+            self.position = self.position + (goal[:3, 3] - self.position) * (
+                1 - np.exp(-seconds / TRACKING_TAU_S)
+            )
+            self.orientation = quaternion_xyzw(goal[:3, :3])
             if self.floor_z is not None:
-                self.position[2] = max(self.position[2], self.floor_z)
+                self.position[2] += max(0.0, self.floor_z - self.ball()[2])  # the cloth holds the ball up
 
     def tick_hook(self, tick: int) -> None:
         action = self.at_tick.pop(tick, None)
@@ -247,7 +293,7 @@ class FakePanda:
             self.log.append(("stop_controller",))
         self.controller, self.running = None, False
 
-    def _move(self, kind: str, result: str, position: np.ndarray, orientation: np.ndarray) -> bool:
+    def _move(self, kind: str, result: str, base_T_flange: np.ndarray) -> bool:
         self.stop_controller()
         self.recover()
         self.moving = kind
@@ -266,7 +312,7 @@ class FakePanda:
             return False
         if result == "short":
             return False
-        self.position, self.orientation = np.array(position, float), np.array(orientation, float)
+        self._settle_at(base_T_flange)
         return True
 
     def move_to_pose(
@@ -280,30 +326,42 @@ class FakePanda:
         orientations = [np.asarray(q, float).reshape(4) for q in orientations]
         assert len(positions) == len(orientations) >= 1
         self.log.append(("move_to_pose", np.array(positions), np.array(orientations), speed_factor))
-        self.commands += [Command("move_to_pose", p, q) for p, q in zip(positions, orientations, strict=True)]
-        return self._move("move_to_pose", self.move_to_pose_result, positions[-1], orientations[-1])
+        self.commands += [
+            self.command("move_to_pose", p, q) for p, q in zip(positions, orientations, strict=True)
+        ]
+        return self._move(
+            "move_to_pose", self.move_to_pose_result, self.flange_for(positions[-1], orientations[-1])
+        )
 
     def move_to_joint_position(
         self, waypoints: list[np.ndarray], speed_factor: float = 0.2, **kwargs: Any
     ) -> bool:
         waypoints = [np.asarray(q, float).reshape(7) for q in waypoints]
         self.log.append(("move_to_joint_position", np.array(waypoints), speed_factor))
-        poses = [panda_py.fk(q) for q in waypoints]
+        flanges = [panda_py.fk(q) @ invert_pose(F_T_HAND) for q in waypoints]  # fk: the hand's tool point
+        ees = [flange @ self.F_T_EE for flange in flanges]
         self.commands += [
-            Command("move_to_joint_position", T[:3, 3], quaternion_xyzw(T[:3, :3])) for T in poses
+            self.command("move_to_joint_position", T[:3, 3], quaternion_xyzw(T[:3, :3])) for T in ees
         ]
-        return self._move(
-            "move_to_joint_position", self.homing_result, poses[-1][:3, 3], quaternion_xyzw(poses[-1][:3, :3])
-        )
-
-    def get_position(self) -> np.ndarray:
-        return self.position.copy()
-
-    def get_orientation(self) -> np.ndarray:
-        return self.orientation.copy()
+        return self._move("move_to_joint_position", self.homing_result, flanges[-1])
 
     def get_pose(self) -> np.ndarray:
-        return make_pose(rotation_from_xyzw(self.orientation), self.position)
+        """libfranka's O_T_EE: Desk's end effector, not the flange."""
+        return make_pose(rotation_from_xyzw(self.orientation), self.position) @ self.F_T_EE
+
+    def get_position(self) -> np.ndarray:
+        return self.get_pose()[:3, 3]
+
+    def get_orientation(self) -> np.ndarray:
+        return quaternion_xyzw(self.get_pose()[:3, :3])
+
+    def get_state(self) -> FakeRobotState:
+        def column_major(pose: np.ndarray) -> list[float]:
+            return [float(v) for v in pose.ravel(order="F")]
+
+        return FakeRobotState(
+            column_major(self.get_pose()), column_major(self.F_T_EE), column_major(np.eye(4))
+        )
 
     # --- what tests read -------------------------------------------------------------------------
     def names(self) -> list[str]:

@@ -20,7 +20,8 @@ from app.session import load_session
 from perception.errors import ConfigError
 from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
-from robot.geometry import make_pose, project_points
+from robot.franka_frames import F_T_HAND, FLANGE_F_T_EE, FRANKA_HAND_F_T_EE
+from robot.geometry import invert_pose, make_pose, project_points
 from robot.protocols import DeviceUnavailable, Push, RobotFault, TargetRefused
 from robot.rig import Rig
 from robot.workspace import MAX_PRESS_DEPTH
@@ -36,9 +37,9 @@ PUSH = Push.of(POINT, (1.0, 0.0), 0.08)
 
 def connect(config: FrankaConfig = CONFIG, **options) -> tuple[FrankaRobot, FakePanda]:
     """A FrankaRobot on a FakePanda whose cloth stops the finger at its resting height."""
-    options.setdefault(
-        "floor_z", config.table_z + config.cloth_thickness + config.finger_radius + config.finger_length
-    )
+    options.setdefault("floor_z", config.table.finger_center_z)
+    options.setdefault("F_T_EE", config.F_T_EE)
+    options.setdefault("flange_to_ball", config.flange_to_ball)
     factory, made = FakePanda.factory(**options)
     robot = FrankaRobot(
         config,
@@ -46,6 +47,12 @@ def connect(config: FrankaConfig = CONFIG, **options) -> tuple[FrankaRobot, Fake
         impedance_controller=lambda **kwargs: made["panda"].impedance_controller(**kwargs),
     )
     return robot, made["panda"]
+
+
+def ball_at(q: np.ndarray, flange_to_ball: float = CONFIG.flange_to_ball) -> np.ndarray:
+    """The ball centre at joint angles q: panda-py's fk gives the hand's tool point, not the flange."""
+    flange = panda_py.fk(q) @ invert_pose(F_T_HAND)
+    return flange[:3, 3] + flange[:3, 2] * flange_to_ball
 
 
 def test_the_stand_in_keeps_panda_py_context_and_error_semantics():
@@ -78,12 +85,12 @@ def test_connect_sets_collision_thresholds_explicitly():
 def test_the_drag_streams_impedance_targets_from_contact_start_to_end_at_the_press_depth():
     robot, panda = connect()
     report = robot.push(PUSH)
-    pressed_flange_z = REST_Z - CONFIG.press_depth + CONFIG.finger_length
+    pressed_z = REST_Z - CONFIG.press_depth
     targets = panda.targets("set_control")
     duration = next(e for e in panda.log if e[0] == "create_context")[2]
     assert len(targets) == pytest.approx(duration * CONFIG.control_frequency, abs=2)  # every tick streamed
-    contact = np.array([t.position for t in targets if t.position[2] <= pressed_flange_z + 1e-4])
-    assert contact[:, 2] == pytest.approx(pressed_flange_z, abs=1e-4)
+    contact = np.array([t.ball for t in targets if t.ball[2] <= pressed_z + 1e-4])
+    assert contact[:, 2] == pytest.approx(pressed_z, abs=1e-4)
     assert contact[0, :2] == pytest.approx(POINT[:2], abs=1e-3)
     assert contact[-1, :2] == pytest.approx(PUSH.end[:2], abs=1e-3)
     assert np.all(np.diff(contact[:, 0]) >= -1e-9) and contact[:, 1] == pytest.approx(POINT[1], abs=1e-9)
@@ -112,7 +119,8 @@ def test_push_command_sequence():
         "move_to_joint_position",
     ]
     _, positions, orientations, speed = next(e for e in panda.log if e[0] == "move_to_pose")
-    assert positions[0] == pytest.approx(np.add(POINT, [0, 0, CONFIG.lift + CONFIG.finger_length]))
+    assert panda.targets("move_to_pose")[0].ball == pytest.approx(np.add(POINT, [0, 0, CONFIG.lift]))
+    assert positions[0] == pytest.approx(np.add(POINT, [0, 0, CONFIG.lift + 0.16]))  # the hand's tool point
     assert orientations[0] == pytest.approx([1.0, 0.0, 0.0, 0.0])  # scalar-last quaternion, tool down, yaw 0
     assert speed == CONFIG.move_speed_factor
     controller = next(e[1] for e in panda.log if e[0] == "start_controller")
@@ -128,9 +136,8 @@ def test_the_plan_uses_the_real_panda_kinematics():
     plan = robot.plan_push(PUSH)
     assert len(plan.joint_solutions) == 4
     for q, target in zip(plan.joint_solutions, plan.targets, strict=True):
-        flange = panda_py.fk(q)
-        assert flange[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
-        assert flange[:3, 2] == pytest.approx([0, 0, -1], abs=1e-6)  # tool z points down
+        assert ball_at(q) == pytest.approx(target, abs=1e-3)
+        assert panda_py.fk(q)[:3, 2] == pytest.approx([0, 0, -1], abs=1e-6)  # tool z points down
     assert plan.targets[1][2] == pytest.approx(REST_Z - CONFIG.press_depth)
 
 
@@ -147,7 +154,7 @@ def test_a_push_near_the_base_turns_the_wrist_instead_of_being_refused():
     assert np.degrees(np.arctan2(rotation[1, 0], rotation[0, 0])) == pytest.approx(45.0, abs=1e-3)
     for q, target in zip(plan.joint_solutions, plan.targets, strict=True):
         assert panda_py.fk(q)[:3, :3] == pytest.approx(rotation, abs=1e-6)  # one yaw for the whole push
-        assert panda_py.fk(q)[:3, 3] == pytest.approx(target + [0, 0, CONFIG.finger_length], abs=1e-3)
+        assert ball_at(q) == pytest.approx(target, abs=1e-3)
     robot.push(near_base)
     assert panda.targets("move_to_pose")[0].orientation_xyzw == pytest.approx(plan.orientation_xyzw)
     assert plan.orientation_xyzw == pytest.approx([np.cos(np.pi / 8), np.sin(np.pi / 8), 0.0, 0.0])
@@ -178,7 +185,7 @@ def test_e_stop_in_the_control_loop_ends_it_at_the_next_tick_and_reports_where_t
     streamed = panda.targets("set_control")
     assert max(t.tick for t in streamed) == 1500  # nothing was sent after the tick the stop came in
     assert report.stopped and "e-stop" in report.message and robot.state() == "stopped (e-stop)"
-    assert report.end == pytest.approx(tuple(panda.get_position() - [0, 0, CONFIG.finger_length]))
+    assert report.end == pytest.approx(tuple(panda.ball()))
     assert POINT[0] < report.end[0] < PUSH.end[0] - 0.01  # where it stopped, not the planned end
     assert "move_to_joint_position" not in panda.names()  # the arm stays where the e-stop caught it
     assert robot.estopped()
@@ -280,21 +287,22 @@ def test_a_second_push_while_one_runs_is_refused():
 
 def test_move_to_flange_uses_the_in_limit_ik_check():
     robot, panda = connect()
-    view = make_pose(
+    hand_view = make_pose(
         cv2.Rodrigues(np.array([-0.53, 0.26, -1.32]))[0] @ np.diag([1.0, -1.0, -1.0]), [0.458, 0.123, 0.473]
-    )  # a 31° tilted calibration view
+    )  # a 31° tilted calibration view of the hand's tool point (panda-py's IK frame)
     q = np.array(CONFIG.home_joints)
     assert any(
-        np.all(np.isfinite(s)) for s in panda_py.ik_full(view, q, q[6])
+        np.all(np.isfinite(s)) for s in panda_py.ik_full(hand_view, q, q[6])
     )  # finite, but only out of limits
     with pytest.raises(TargetRefused, match="out of the Panda's reach within its joint limits"):
-        robot.move_to_flange(view)
+        robot.move_to_flange(hand_view @ invert_pose(F_T_HAND))
     assert not panda.commands
     reachable = make_pose(
         cv2.Rodrigues(np.array([0.2, -0.1, 0.0]))[0] @ np.diag([1.0, -1.0, -1.0]), [0.45, 0.0, 0.45]
     )
     robot.move_to_flange(reachable)
-    assert panda.targets("move_to_pose")[0].position == pytest.approx(reachable[:3, 3])
+    assert panda.position == pytest.approx(reachable[:3, 3])  # the flange went there, not Desk's EE
+    assert robot.base_T_tool() == pytest.approx(reachable)
 
 
 def test_connecting_to_an_absent_robot_is_one_clear_error():
@@ -363,7 +371,7 @@ def test_the_config_file_round_trips_and_bad_files_are_one_line(tmp_path):
         ("control_frequency", 5000.0, "[100, 1000] Hz"),
         ("home_joints", (0.0, 0.0, 0.0, 0.5, 0.0, 1.5, 0.7), "joint 4"),
         ("workspace_lower", (0.9, -0.35, 0.0), "workspace box is empty"),
-        ("finger_length", 2.0, "[0.02, 0.4] m"),
+        ("flange_to_ball", 2.0, "[0.02, 0.5] m"),
     ],
 )
 def test_franka_config_values_are_range_checked(key, value, limit):
@@ -420,9 +428,139 @@ def test_an_e_stopped_step_is_recorded_with_where_the_finger_stopped(franka_engi
     panda.at_tick[1200] = robot.stop
     record = engine.execute(action)
     assert record.estopped and "e-stop" in record.robot["message"]
-    stopped_at = panda.get_position() - [0, 0, CONFIG.finger_length]
-    assert record.robot["end"] == pytest.approx(stopped_at.tolist())
+    assert record.robot["end"] == pytest.approx(panda.ball().tolist())
     assert 0.5 < record.robot["end"][0] < 0.55  # mid-drag, not the planned 0.56
     assert load_session(engine.trial.folder).steps[-1].robot["end"] == record.robot["end"]
     with pytest.raises(TargetRefused, match="e-stop"):  # the robot refuses until the e-stop is released
         robot.check_push(Push.of((0.5, 0.0, REST_Z), (1.0, 0.0), 0.05))
+
+
+# --- the e-stop when libfranka's stop() fails, and during the return home ------------------------
+def test_the_drag_ends_at_the_next_tick_on_its_own_flag_when_libfrankas_stop_fails():
+    """libfranka's stop() can raise (a lost command) and stop nothing; the control loop must still
+    end at the next tick because it reads the e-stop flag itself."""
+    robot, panda = connect(stop_fails=True)
+    panda.at_tick[1500] = robot.stop
+    report = robot.push(PUSH)
+    assert ("robot.stop",) in panda.log and panda.running is False  # the stop was tried, and failed
+    assert max(t.tick for t in panda.targets("set_control")) == 1500
+    assert report.stopped and "e-stop" in report.message and robot.state() == "stopped (e-stop)"
+    assert report.end == pytest.approx(tuple(panda.ball()))
+    assert "move_to_joint_position" not in panda.names()
+
+
+def test_an_e_stop_during_the_return_home_is_reported_and_its_error_does_not_fail_the_next_push():
+    robot, panda = connect()
+    panda.during_move["move_to_joint_position"] = robot.stop
+    report = robot.push(PUSH)
+    assert (
+        report.stopped and report.message == "pushed; the e-stop stopped the return to the observation pose"
+    )
+    assert report.end[0] == pytest.approx(PUSH.end[0], abs=0.005)  # where the drag ended
+    assert robot.estopped() and robot.state() == "stopped (e-stop)"
+    robot.reset_stop()
+    assert robot.push(PUSH).message == "pushed"
+
+
+def test_an_e_stop_during_the_return_home_that_libfranka_cannot_stop_is_still_reported():
+    robot, panda = connect(stop_fails=True)
+    panda.during_move["move_to_joint_position"] = robot.stop
+    report = robot.push(PUSH)
+    assert report.stopped and "e-stop came during the return" in report.message
+    assert robot.estopped()
+    with pytest.raises(TargetRefused, match="e-stop"):
+        robot.push(PUSH)
+
+
+# --- frames: the flange, Desk's end effector, panda-py's hand tool point --------------------------
+def flange_by_dh(q: np.ndarray) -> np.ndarray:
+    """The flange pose from Franka's published (modified) Denavit–Hartenberg parameters."""
+    rows = [(0, 0.333, 0), (0, 0, -np.pi / 2), (0, 0.316, np.pi / 2), (0.0825, 0, np.pi / 2)]
+    rows += [(-0.0825, 0.384, -np.pi / 2), (0, 0, np.pi / 2), (0.088, 0, np.pi / 2), (0, 0.107, 0)]
+    pose = np.eye(4)
+    for (a, d, alpha), theta in zip(rows, [*q, 0.0], strict=True):
+        ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+        pose = pose @ np.array(
+            [[ct, -st, 0, a], [st * ca, ct * ca, -sa, -d * sa], [st * sa, ct * sa, ca, d * ca], [0, 0, 0, 1]]
+        )
+    return pose
+
+
+def test_panda_pys_kinematics_are_the_franka_hands_tool_point_not_the_flange():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = np.array(CONFIG.home_joints) + rng.uniform(-0.5, 0.5, 7)
+        hand_in_flange = invert_pose(flange_by_dh(q)) @ panda_py.fk(q)
+        assert hand_in_flange[:3, 3] == pytest.approx([0, 0, 0.1034], abs=5e-4)  # fk: 0.103 m
+        assert hand_in_flange[:3, :3] == pytest.approx(F_T_HAND[:3, :3], abs=1e-9)
+
+
+DESKS = {
+    # Desk set to the Franka Hand, the finger held in the hand: O_T_EE is the hand's tool point.
+    "hand": FrankaConfig(hostname="franka.lab", F_T_EE=FRANKA_HAND_F_T_EE, flange_to_ball=0.2634),
+    # A printed finger on the bare flange, Desk set to no end effector: O_T_EE is the flange.
+    "flange": FrankaConfig(hostname="franka.lab", F_T_EE=FLANGE_F_T_EE, flange_to_ball=0.16),
+}
+
+
+@pytest.mark.parametrize("desk", DESKS)
+def test_the_ball_centre_lands_on_the_commanded_point_whatever_desks_end_effector(desk):
+    config = DESKS[desk]
+    robot, panda = connect(config)
+    rest_z = config.table.finger_center_z
+    push = Push.of((0.5, 0.05, rest_z), (1.0, 0.0), 0.08)
+    plan = robot.plan_push(push)
+    for q, target in zip(plan.joint_solutions, plan.targets, strict=True):  # the reach check's joints
+        assert ball_at(q, config.flange_to_ball) == pytest.approx(target, abs=1e-3)
+    in_contact = []
+    panda.at_tick[800] = lambda: in_contact.append(panda.ball())  # mid-drag, where the ball really is
+    report = robot.push(push)
+    approach = panda.targets("move_to_pose")[0]
+    assert approach.ball == pytest.approx(np.add(push.point, [0, 0, config.lift]), abs=1e-9)
+    contact = np.array([t.ball for t in panda.targets() if t.ball[2] < rest_z - config.press_depth + 1e-4])
+    assert contact[0] == pytest.approx([0.5, 0.05, rest_z - config.press_depth], abs=1e-3)
+    assert contact[-1] == pytest.approx([0.58, 0.05, rest_z - config.press_depth], abs=1e-3)
+    assert in_contact[0][1:] == pytest.approx([0.05, rest_z], abs=1e-6)  # on the cloth, on the line
+    assert report.end == pytest.approx((0.58, 0.05, rest_z), abs=0.005) and report.message == "pushed"
+    assert robot.finger_position() == pytest.approx(tuple(panda.ball()))  # read back through O_T_EE
+    assert robot.base_T_tool()[:3, 3] == pytest.approx(panda.position)  # the flange, not Desk's EE
+
+
+@pytest.mark.parametrize("configured,robot_desk", [("hand", "flange"), ("flange", "hand")])
+def test_a_desk_end_effector_that_is_not_the_configs_is_refused_at_connect_in_one_line(
+    configured, robot_desk
+):
+    config = DESKS[configured]
+    factory, made = FakePanda.factory(F_T_EE=DESKS[robot_desk].F_T_EE)
+    with pytest.raises(ConfigError, match="the robot's end-effector frame F_T_EE") as error:
+        FrankaRobot(config, panda_factory=factory)
+    message = str(error.value)
+    assert "\n" not in message and "config's F_T_EE" in message
+    assert ("Franka Hand" in message) and ("the flange" in message)  # both frames named
+    assert made["panda"].log == [("connect", "franka.lab")]  # nothing set, nothing moved
+
+
+def test_a_desk_frame_within_a_millimetre_is_accepted():
+    nudged = list(FRANKA_HAND_F_T_EE)
+    nudged[14] += 0.0008  # 0.8 mm along z: a measurement's rounding
+    robot, _ = connect(CONFIG, F_T_EE=tuple(nudged))
+    assert robot.state() == "idle"
+    factory, _ = FakePanda.factory(F_T_EE=tuple(nudged[:14] + [nudged[14] + 0.0004, 1.0]))
+    with pytest.raises(ConfigError, match="F_T_EE"):
+        FrankaRobot(CONFIG, panda_factory=factory)
+
+
+def test_an_old_config_with_finger_length_is_one_line_naming_the_new_keys(tmp_path):
+    path = tmp_path / "franka.json"
+    path.write_text('{"finger_length": 0.16}')
+    with pytest.raises(ConfigError, match="finger_length is gone.*flange_to_ball.*F_T_EE"):
+        FrankaConfig.load(path)
+
+
+@pytest.mark.parametrize(
+    "values,message",
+    [((1.0,) * 16, "is not a rigid transform"), ((0.0,) * 15, "needs 16 finite numbers")],
+)
+def test_a_desk_frame_that_is_not_a_rigid_transform_is_refused(values, message):
+    with pytest.raises(ConfigError, match=f"F_T_EE {message}"):
+        FrankaConfig(F_T_EE=values)

@@ -157,7 +157,7 @@ def test_the_franka_never_commands_a_pose_outside_the_workspace_or_below_the_tab
         lift=lift,
         drag_speed_factor=drag_speed,
     )
-    factory, made = FakePanda.factory(floor_z=config.table.finger_center_z + config.finger_length)
+    factory, made = FakePanda.factory(floor_z=config.table.finger_center_z)
     robot = FrankaRobot(
         config,
         panda_factory=factory,
@@ -180,7 +180,7 @@ def test_the_franka_never_commands_a_pose_outside_the_workspace_or_below_the_tab
         c for c in panda.commands if c.kind != "move_to_joint_position"
     ]  # the home pose is joint space
     assert len(panda.targets("set_control")) > 100 and len(panda.targets("move_to_pose")) == 1
-    fingers = np.array([c.finger(config.finger_length) for c in commanded])
+    fingers = np.array([c.ball for c in commanded])
     assert inside(fingers, config.workspace, robot.guard.floor_z)
     assert fingers[:, 2].min() == pytest.approx(config.table.finger_center_z - press_depth, abs=1e-6)
 
