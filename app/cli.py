@@ -17,6 +17,7 @@ from perception.segmentation import parse_hsv
 from robot.image_files import read_image, write_image
 
 from .evaluation.trials import TASKS
+from .thesis import MAX_STEPS
 
 
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
@@ -253,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="mword", choices=sorted(available_policies()))
     p.add_argument("--task", default="easy", choices=list(TASKS))
     p.add_argument("--seed", type=int, default=0, help="task seed, ≥ 0 (default 0)")
-    p.add_argument("--max-steps", type=int, default=8)
+    p.add_argument("--max-steps", type=int, default=MAX_STEPS, help=f"step budget (default {MAX_STEPS})")
     p.add_argument("--out", metavar="DIR", help="session folder (default sessions/<id>/)")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help=argparse.SUPPRESS)
     p.set_defaults(handler=cmd_trial)
@@ -285,7 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
     p.add_argument("--seeds", default="0-19", help="range 0-19 (default) or list 0,3,5")
-    p.add_argument("--max-steps", type=int, default=8, help="step budget per trial (default 8)")
+    p.add_argument(
+        "--max-steps", type=int, default=MAX_STEPS, help=f"step budget per trial (default {MAX_STEPS})"
+    )
     p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
     p.add_argument(
         "--workers",

@@ -25,6 +25,7 @@ from robot.rig import Rig
 from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push
 from .policies import Observation, Policy
 from .session import SessionWriter, StepRecord, new_session_id, now_iso
+from .thesis import MAX_STEPS, TARGET_RELATIVE_COVERAGE
 
 
 class EngineBusy(MwordError, RuntimeError):
@@ -35,8 +36,8 @@ class EngineBusy(MwordError, RuntimeError):
 class StopRule:
     """The thesis's stop criterion: relative coverage above 0.99, or the step budget spent."""
 
-    target_relative_coverage: float = 0.99
-    max_steps: int = 8
+    target_relative_coverage: float = TARGET_RELATIVE_COVERAGE
+    max_steps: int = MAX_STEPS
 
     def reason(self, steps: int, relative_coverage: float | None) -> str | None:
         if relative_coverage is not None and relative_coverage > self.target_relative_coverage:

@@ -20,6 +20,7 @@ from perception.errors import ConfigError
 from ..engine import StopRule
 from ..policies import HUMAN
 from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
+from ..thesis import MAX_STEPS
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .runners import Outcome, Runner
@@ -66,7 +67,7 @@ class BenchPlan:
     tasks: tuple[str, ...]
     seeds: tuple[int, ...]
     out: Path
-    max_steps: int = 8
+    max_steps: int = MAX_STEPS
     baseline: str = "random"
     human_root: Path | None = None
 

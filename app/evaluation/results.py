@@ -14,8 +14,9 @@ from typing import Any
 
 from ..engine import normalized_improvement
 from ..session import Session, SessionError, load_session
+from ..thesis import TARGET_RELATIVE_COVERAGE
 
-DEFAULT_TARGET = 0.99  # the thesis's rC threshold (engine.StopRule's default)
+DEFAULT_TARGET = TARGET_RELATIVE_COVERAGE  # for a session that recorded no stop rule
 REFUSED = "could not act"  # how the engine's stop reason says a push was refused or impossible
 
 

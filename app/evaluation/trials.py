@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 from perception.errors import ConfigError
 
+from ..thesis import MAX_STEPS
+
 if TYPE_CHECKING:
     from ..session import StepRecord
 
@@ -25,7 +27,7 @@ class TrialSpec:
     policy: str
     task: str
     seed: int
-    max_steps: int = 8
+    max_steps: int = MAX_STEPS
     out: Path | None = None  # the session folder; None: a new one under sessions_root
     sessions_root: Path = Path("sessions")
 

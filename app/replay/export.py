@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..evaluation.results import recorded_stop_rule
 from ..session import SessionError, load_session
 from .steps import relatives, render_step, session_config, session_title
 from .viewer import hex_colour
@@ -41,7 +42,7 @@ def export_html(folders: list[Path], out: Path) -> Path:
             raise SessionError(f"{folder}: the session has no steps yet")
         config = session_config(session)
         steps = [render_step(session, i, config) for i in range(len(session.steps))]
-        target = (session.header.get("config", {}).get("stop") or {}).get("target_relative_coverage", 0.99)
+        target, _ = recorded_stop_rule(session.header)
         columns.append(
             {
                 "title": session_title(session),
