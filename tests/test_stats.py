@@ -1,6 +1,7 @@
 """The bench's statistics and report on synthetic trials whose truth is known (no simulator)."""
 
 import csv
+import math
 import re
 
 import numpy as np
@@ -181,3 +182,17 @@ def test_the_report_does_not_depend_on_the_order_trials_finished_in(tmp_path):
         )
         tables.append((tmp_path / name / "results.md").read_text())
     assert tables[0] == tables[1]
+
+
+def test_the_success_interval_is_wilsons_score_interval():
+    """Wilson's closed form at 3 of 10: (p̂ + z²/2n ± z·√(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n) with
+    z = 1.96 gives 0.108–0.603; Clopper–Pearson's exact interval would be 0.067–0.652."""
+    k, n, z = 3, 10, 1.959963984540054
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    ci = success_rate(k, n).ci
+    assert (ci.low, ci.high) == (
+        pytest.approx(centre - half, abs=1e-9),
+        pytest.approx(centre + half, abs=1e-9),
+    )
