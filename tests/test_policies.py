@@ -1,17 +1,23 @@
 """The policy seam: the oracle sees the simulated mesh through the rig and acts in pixels."""
 
+import shutil
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
 
-from app.engine import TrialEngine
+from app.engine import TrialConfig, TrialEngine
 from app.policies import PolicyContext, available_policies, make_policy
 from perception import MwordConfig
 from perception.errors import ConfigError
+from perception.mword import StretchConfig
 from robot.geometry import pixels_to_plane
 from robot.protocols import Push
 from robot.recorded import open_recorded_rig
 from robot.sim.rig import open_sim_rig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_oracle_refuses_a_rig_without_a_simulated_world(tmp_path):
@@ -53,3 +59,33 @@ def test_the_oracle_only_plans_pushes_the_engine_accepts_from_the_camera_frame(t
         assert oracle._fit(np.array([0.5, 0.40]), np.array([0.5, 0.44]), frame) is None
         rig.robot.check_push(Push.of((0.5, 0.40, rig.table.finger_center_z), (0.0, 1.0), 0.04))  # reachable
         engine.close()
+
+
+# Blind baselines compared with mWORD: a comparison is fair only if each pushes as far as mWORD
+# stretches. A new baseline (an outward-random or radial one, say) joins this list.
+BASELINES = ["random"]
+
+
+@pytest.mark.parametrize("stretch_px", [90.0, 140.0])
+@pytest.mark.parametrize("name", BASELINES)
+def test_a_baseline_pushes_exactly_as_far_as_mword_stretches(name, stretch_px, tmp_path):
+    frames = tmp_path / "camera"
+    frames.mkdir()
+    shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
+    mword = MwordConfig(stretch=StretchConfig(fixed_px=stretch_px))
+    with open_recorded_rig(str(frames)) as rig:
+        engine = TrialEngine(rig, TrialConfig(mword=mword), sessions_root=tmp_path / "sessions")
+        engine.capture_reference()
+        engine.start_trial("human")
+        observation = engine.last
+        context = PolicyContext(engine.config.mword, 0, rig)
+        stretch = make_policy("mword", context).decide(observation)
+        baseline = make_policy(name, context)
+        lengths = [length(baseline.decide(observation)) for _ in range(20)]
+        engine.close()
+    assert length(stretch) == pytest.approx(stretch_px)
+    assert lengths == pytest.approx([length(stretch)] * 20)
+
+
+def length(action) -> float:
+    return float(np.hypot(action.end[0] - action.start[0], action.end[1] - action.start[1]))
