@@ -7,6 +7,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import expect
 
 from app.console.headless import pixel_to_page, wait_for
@@ -130,6 +131,31 @@ def blue_centroid(image: np.ndarray) -> tuple[float, float]:
     return xs.mean(), ys.mean()
 
 
+def close_toasts(page) -> None:
+    """Close the browser's own toasts (software WebGL) that cover part of the image; one may close
+    by itself between being found and being clicked, which is no failure."""
+    toasts = page.locator("button.mantine-Notification-closeButton")
+    while toasts.count():
+        try:
+            toasts.first.click(timeout=2000)
+        except PlaywrightTimeout:
+            pass
+
+
+def settled_canvas(page) -> tuple[dict, np.ndarray]:
+    """The canvas's box and pixels once what it shows has stopped changing: two shots 300 ms apart
+    that agree. On a loaded machine the last frame can take seconds to be decoded and drawn, and
+    a fixed wait photographed the previous one."""
+    previous = None
+    while True:  # bounded by the per-test timeout
+        canvas = page.locator("canvas").first
+        box, shot = canvas.bounding_box(), canvas.screenshot()
+        if previous == (box, shot):
+            return box, cv2.imdecode(np.frombuffer(shot, np.uint8), cv2.IMREAD_COLOR)
+        previous = (box, shot)
+        page.wait_for_timeout(300)
+
+
 @pytest.mark.parametrize("size", [(1100, 700)])
 def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, console, size):
     page, client = open_page(browser, console, *size)
@@ -138,14 +164,16 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     page.get_by_text("Overlay (this page only)").click()
     for label in ("Heatmap", "Per-block arrows", "Centre block", "Centre of mass", "Proposal / plan"):
         page.get_by_label(label).uncheck()
-    for close in page.locator("button.mantine-Notification-closeButton").all():
-        close.click()  # the browser's own toasts (software WebGL) cover part of the image
-    page.wait_for_timeout(1200)
-    shot = cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
-    canvas = page.locator("canvas").first.bounding_box()
+    shown = console.pages.pages[client.client_id]
+    wait_for(  # the console has sent this page the new trial's frame with every overlay off
+        lambda: shown.last_marks and not any(dict(shown.last_marks[-1]).values()),
+        what="the frame without overlays sent",
+    )
+    close_toasts(page)
+    canvas, shot = settled_canvas(page)
     assert canvas["width"] < size[0] - 300  # the image sits beside the docked panel, not under it
-    x0, y0 = int(canvas["x"]), int(canvas["y"])
-    x, y = blue_centroid(shot[y0 : y0 + int(canvas["height"]), x0 : x0 + int(canvas["width"])])
+    x0, y0 = canvas["x"], canvas["y"]
+    x, y = blue_centroid(shot)
     page.mouse.click(x0 + x, y0 + y)
     pending = wait_for(lambda: console.state.pending, what="the first click")
     centre = blue_centroid(console.engine.last.frame.image)

@@ -4,7 +4,6 @@ port rules."""
 
 import socket
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from websockets.http11 import Request, Response
 from app.cli import main
 from app.console.control import ActionSlot, BadMessage, ControlLock
 from app.console.gate import Gate, access_token, is_loopback
+from app.console.headless import wait_for
 from app.console.settings import TrialSettings
 from app.console.status import StatusFacts, banner, strip
 from app.console.worker import Worker
@@ -119,10 +119,7 @@ def test_the_worker_refuses_a_second_action_and_drop_cancels_the_queued_one():
             worker.submit("second", lambda: None, None)
         assert not worker.drop()  # a running action is not dropped (the e-stop stops the robot)
         release.set()
-        deadline = time.monotonic() + 5
-        while worker.slot.busy and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert not worker.slot.busy
+        wait_for(lambda: not worker.slot.busy, timeout=5, what="the worker idle")
     finally:
         worker.shutdown()
 

@@ -60,14 +60,14 @@ def test_two_execute_messages_back_to_back_give_one_push(console, monkeypatch):
     steps = console.engine.trial.steps
     client.press(page.panel.execute)
     client.press(page.panel.execute)
+    # The second Execute is handled: refused as busy (a second push would never send this).
+    wait_for(lambda: any("busy (pushing)" in notice for notice in notices), what="the second Execute refused")
     wait_for(
         lambda: console.engine.trial.steps > steps and not console.worker.slot.busy,
         timeout=30,
         what="the push",
     )
-    time.sleep(1.0)  # a second push would have started by now
     assert console.engine.trial.steps == steps + 1
-    assert any("busy (pushing)" in notice for notice in notices)
     console.control.lose(page.client.client_id, "test over")
     client.close()
 
@@ -102,14 +102,25 @@ def test_a_non_finite_click_is_logged_and_the_sender_told(console, caplog):
     client.close()
 
 
-def test_an_observers_settings_edit_is_refused_and_reverted(console):
+def test_an_observers_settings_edit_is_refused_and_reverted(console, monkeypatch):
+    refusals = []
+    notify = console.notify
+    monkeypatch.setattr(
+        console,
+        "notify",
+        lambda client, title, body, *args, **kwargs: (
+            refusals.append(client.client_id) if "observing" in body else None,
+            notify(client, title, body, *args, **kwargs),
+        ),
+    )
     holder, holder_page = connect(console)
     take_control(console, holder, holder_page)
     observer, page = connect(console)
     observer.set_value(page.panel.inputs["stretch_px"], 200.0)
     observer.set_value(page.panel.inputs["task"], "hard")
-    wait_for(lambda: "observing" in console.messages.get(page.client.client_id, ""), what="the refusal")
-    time.sleep(0.3)
+    wait_for(  # both edits handled (and refused): an accepted one would not be counted
+        lambda: refusals.count(page.client.client_id) == 2, what="both edits refused"
+    )
     assert console.state.settings.stretch_px == 90.0 and console.state.settings.task == "easy"
     assert page.panel.inputs["stretch_px"].value == 90.0 and page.panel.inputs["task"].value == "easy"
     assert "observing" not in console.messages.get(
