@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from app.actions import ActionError, PixelAction
+from app.actions import ActionError, PixelAction, to_world
 from app.engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, available_policies, make_policy
 from app.session import FORMAT_VERSION, SessionError, load_session
@@ -14,6 +14,8 @@ from perception.errors import ConfigError
 from robot.geometry import project_points
 from robot.protocols import TargetRefused
 from robot.sim.rig import open_sim_rig
+
+from .sim_estop import EStopAt
 
 
 @pytest.fixture(scope="module")
@@ -221,15 +223,12 @@ def test_the_outcome_is_written_at_the_stop_rule_and_on_close(engine):
 
 
 def test_a_push_the_e_stop_interrupts_is_flagged_and_ends_the_trial(engine):
-    import threading
-
     trial = engine.start_trial("mword", "easy", 0)
     action = engine.propose(policy(engine, "mword"))
-    stopper = threading.Timer(0.3, engine.rig.robot.stop)
-    stopper.start()
-    record = engine.execute(action)
-    stopper.join()
-    assert record.estopped and record.robot["message"].startswith("stopped")
+    push = to_world(action, engine.last.frame, engine.rig.table)
+    with EStopAt(engine.rig.world, engine.rig.robot, push.point[:2], push.direction[:2], 0.02) as e_stop:
+        record = engine.execute(action)  # the e-stop comes 2 cm into the drag, at a known step
+    assert e_stop.time is not None and record.estopped and record.robot["message"].startswith("stopped")
     assert engine.trial.stop_reason.startswith("e-stop")
     session = load_session(trial.folder)
     assert session.steps[-1].estopped and session.outcome["stop_reason"].startswith("e-stop")

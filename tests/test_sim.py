@@ -16,6 +16,8 @@ from robot.sim.camera import SimCamera
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import cache_path, load_task
 
+from .sim_estop import EStopAt
+
 EASY, HARD = ("easy", 5), ("hard", 5)  # the states every test here shares (built once per run)
 
 
@@ -177,30 +179,6 @@ def test_refused_targets_move_nothing(sim, easy_state, point, direction, distanc
     assert np.array_equal(world.get_state(), before)
 
 
-class EStopAt:
-    """Presses the e-stop from inside MuJoCo's step (its control callback, `mjcb_control`) the
-    first time the finger centre is `distance` m along the drag from `start`: the e-stop lands at
-    a known physics step, however fast or loaded the machine is — no timer races the push."""
-
-    def __init__(self, robot: SimRobot, start: np.ndarray, direction: np.ndarray, distance: float):
-        self.robot, self.start, self.direction, self.distance = robot, start, direction, distance
-        self.time: float | None = None  # sim time of the step the e-stop came in
-        self.finger: np.ndarray | None = None
-
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        finger = data.qpos[self.robot.world._finger_qpos : self.robot.world._finger_qpos + 3]
-        if self.time is None and (finger[:2] - self.start) @ self.direction >= self.distance:
-            self.time, self.finger = float(data.time), finger.copy()
-            self.robot.stop()
-
-    def __enter__(self) -> "EStopAt":
-        mujoco.set_mjcb_control(self)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        mujoco.set_mjcb_control(None)
-
-
 def test_e_stop_ends_the_drag_within_one_physics_step_then_lifts(sim, easy_state):
     world, camera, robot = sim
     world.set_state(easy_state)
@@ -209,7 +187,7 @@ def test_e_stop_ends_the_drag_within_one_physics_step_then_lifts(sim, easy_state
     direction = np.asarray(push.direction[:2], float)
     began = float(world.data.time)
     try:
-        with EStopAt(robot, np.asarray(push.point[:2]), direction, 0.03) as e_stop:
+        with EStopAt(world, robot, push.point[:2], direction, 0.03) as e_stop:
             report = robot.push(push)
     finally:
         robot.reset_stop()
