@@ -193,8 +193,8 @@ def test_e_stop_ends_the_drag_within_one_physics_step_then_lifts(sim, easy_state
         robot.reset_stop()
     assert e_stop.time is not None and e_stop.finger is not None
     dt = world.model.opt.timestep
-    # The step the e-stop came in finishes; then only the lift (0.12 s) and the settle (0.2 s) run.
-    assert report.sim_time_s == pytest.approx(e_stop.time + dt - began + 0.12 + 0.2, abs=dt / 2)
+    # The step the e-stop came in finishes; then only the lift (0.12 s) runs.
+    assert report.sim_time_s == pytest.approx(e_stop.time + dt - began + 0.12, abs=dt / 2)
     assert report.stopped and report.message.startswith("stopped by the e-stop mid-drag at (")
     assert np.linalg.norm(np.subtract(report.end, e_stop.finger)) < robot.drag_speed * 2 * dt
     along = (np.asarray(report.end[:2]) - push.point[:2]) @ direction

@@ -20,6 +20,7 @@ from ..workspace import PandaReach, PushGuard, Workspace
 from .world import SimExploded, SimWorld
 
 LIFT = 0.05
+SETTLE_S = 0.2  # s the cloth rests after a push before the camera sees it
 
 
 class SimRobot:
@@ -64,9 +65,10 @@ class SimRobot:
             path = self.world.press_drag_lift(
                 np.array(push.point[:2]), np.array(push.end[:2]), speed=self.drag_speed
             )
-            self.world.simulate(0.2)
-            self.world.check_sane()
             stopped = self.estopped()
+            if not stopped:  # after an e-stop the push ends once the finger is up: no settling
+                self.world.simulate(SETTLE_S)
+            self.world.check_sane()
             self._state = "stopped (e-stop)" if stopped else "idle"
             end = path[-1]  # where the drag ended: where the e-stop caught the finger, if it did
             return PushReport(
