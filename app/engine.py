@@ -46,11 +46,7 @@ from .records import (
     TrialLabels,
 )
 from .session import RecordError, SessionWriter, new_session_id, now_iso
-
-# The thesis's stop rule (Qiu 2022, the experiment workflow): stop once relative coverage exceeds
-# 0.99, or after 8 steps. Every default in the product reads these two names.
-THESIS_TARGET_RC = 0.99
-THESIS_MAX_STEPS = 8
+from .thesis import MAX_STEPS, TARGET_RELATIVE_COVERAGE
 
 
 class EngineBusy(MwordError, RuntimeError):
@@ -61,8 +57,8 @@ class EngineBusy(MwordError, RuntimeError):
 class StopRule:
     """The thesis's stop criterion: relative coverage above the target, or the step budget spent."""
 
-    target_relative_coverage: float = THESIS_TARGET_RC
-    max_steps: int = THESIS_MAX_STEPS
+    target_relative_coverage: float = TARGET_RELATIVE_COVERAGE
+    max_steps: int = MAX_STEPS
 
     def stop(self, steps: int, relative_coverage: float | None) -> Stop | None:
         if relative_coverage is not None and relative_coverage > self.target_relative_coverage:

@@ -11,11 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..engine import THESIS_TARGET_RC, StopRule, normalized_improvement
+from ..engine import StopRule, normalized_improvement
 from ..records import SessionHeader, Stop, StopCode
 from ..session import Session, SessionError, load_session
+from ..thesis import TARGET_RELATIVE_COVERAGE
 
-DEFAULT_TARGET = THESIS_TARGET_RC
+DEFAULT_TARGET = TARGET_RELATIVE_COVERAGE  # for a session that recorded no stop rule
 
 
 @dataclass(frozen=True)

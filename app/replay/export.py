@@ -17,7 +17,7 @@ import numpy as np
 
 from robot.image_files import encode_image
 
-from ..engine import THESIS_TARGET_RC
+from ..evaluation.results import recorded_stop_rule
 from ..session import SessionError, load_session
 from .steps import relatives, render_step, session_config, session_title
 from .viewer import hex_colour
@@ -41,8 +41,7 @@ def export_html(folders: list[Path], out: Path) -> Path:
             raise SessionError(f"{folder}: the session has no steps yet")
         config = session_config(session)
         steps = [render_step(session, i, config) for i in range(len(session.steps))]
-        stop = session.header.config.stop
-        target = THESIS_TARGET_RC if stop is None else stop.target_relative_coverage
+        target, _ = recorded_stop_rule(session.header)
         columns.append(
             {
                 "title": session_title(session),

@@ -4,11 +4,12 @@ Targets are checked by the same `PushGuard` as on the Franka backend — the wor
 table plane, then panda-py's offline IK with the tool pointing down — before the finger moves.
 The world frame is the Panda base frame, so the same numbers mean the same place on both
 backends. The sim presses with a capped force rather than a depth, so its guard has no press depth.
+The e-stop ends the press–drag within one physics step (`SimWorld.simulate`'s `until`); the
+finger then lifts where it stopped, and the report says so and where.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
@@ -18,6 +19,7 @@ from ..workspace import PandaReach, PushGuard, Workspace
 from .world import SimExploded, SimWorld
 
 LIFT = 0.05
+SETTLE_S = 0.2  # s the cloth rests after a push before the camera sees it
 
 
 class SimRobot:
@@ -33,7 +35,6 @@ class SimRobot:
         self.guard = PushGuard(box, world.config.table, reach or PandaReach(), LIFT)
         self.drag_speed = drag_speed
         self._state = "idle"
-        self._busy = threading.Lock()
 
     def home(self) -> None:
         self.world.teleport_finger(self.world.config.home)
@@ -45,8 +46,6 @@ class SimRobot:
 
     def push(self, push: Push) -> PushReport:
         self.check_push(push)
-        if not self._busy.acquire(blocking=False):
-            raise TargetRefused("the robot is already moving: wait for the current push to finish")
         try:
             if self.estopped():  # the e-stop came after the check: nothing moves
                 self._state = "stopped (e-stop)"
@@ -62,23 +61,25 @@ class SimRobot:
             path = self.world.press_drag_lift(
                 np.array(push.point[:2]), np.array(push.end[:2]), speed=self.drag_speed
             )
-            self.world.simulate(0.2)
-            self.world.check_sane()
             stopped = self.estopped()
+            if not stopped:  # after an e-stop the push ends once the finger is up: no settling
+                self.world.simulate(SETTLE_S)
+            self.world.check_sane()
             self._state = "stopped (e-stop)" if stopped else "idle"
+            end = path[-1]  # where the drag ended: where the e-stop caught the finger, if it did
             return PushReport(
                 start=push.point,
-                end=path[-1],
+                end=end,
                 stopped=stopped,
                 duration_s=time.perf_counter() - wall,
                 sim_time_s=float(self.world.data.time - sim),
-                message="stopped by the e-stop mid-drag" if stopped else "pushed",
+                message=f"stopped by the e-stop mid-drag at ({end[0]:.3f}, {end[1]:.3f}) m"
+                if stopped
+                else "pushed",
             )
         except SimExploded as error:
             self._state = f"fault: {error}"
             raise RobotFault(str(error)) from error
-        finally:
-            self._busy.release()
 
     def stop(self) -> None:
         self.world.stop_requested.set()
