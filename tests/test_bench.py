@@ -4,6 +4,7 @@ import csv
 import json
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -272,3 +273,54 @@ def test_a_rerun_with_another_budget_into_the_same_out_is_refused_before_any_wor
         resume(BenchPlan(("mword",), ("easy",), (3,), tmp_path, max_steps=1))
     done, todo = resume(BenchPlan(("mword",), ("easy",), (4, 5), tmp_path, max_steps=1))
     assert [r.seed for r in done] == [4] and [s.seed for s in todo] == [5]
+
+
+def start_bench(out: Path, seeds: str) -> subprocess.Popen:
+    command = [
+        sys.executable,
+        "-m",
+        "app.cli",
+        *bench(out, out.parent / "none", "--seeds", seeds, "--workers", "1", "--policies", "random"),
+    ]
+    return subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, start_new_session=True
+    )
+
+
+def wait_until(condition, what: str, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.1)
+
+
+def test_a_second_bench_into_a_running_benchs_out_is_refused_naming_it_and_the_first_finishes_whole(
+    tmp_path, capsys
+):
+    out = tmp_path / "bench"
+    first = start_bench(out, "0-1")
+    lock = out / ".bench.lock"
+    wait_until(lambda: lock.is_file() and f"pid {first.pid} on" in lock.read_text(), "the first bench's lock")
+    assert main(bench(out, tmp_path / "none", "--seeds", "0-1", "--policies", "random")) == 2
+    err = capsys.readouterr().err
+    assert f"is in use by the bench running as pid {first.pid} on {socket.gethostname()}" in err
+    assert len(err.strip().splitlines()) == 1
+    stdout, stderr = first.communicate(timeout=180)
+    assert first.returncode == 0, stderr[-2000:]
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert (summary["trials"], summary["failed"]) == (2, 0)  # none of its trials was cleared under it
+    assert lock.read_text() == ""  # released: nobody holds it
+
+
+def test_a_killed_bench_takes_its_workers_with_it_and_a_rerun_takes_over_its_lock(tmp_path, capsys):
+    out = tmp_path / "bench"
+    driver = start_bench(out, "0-2")
+    wait_until(lambda: (out / "results.csv").is_file(), "the first finished trial")
+    driver.kill()  # SIGKILL: no handler runs in the driver
+    driver.wait(timeout=30)
+    assert live_processes_in_group(driver.pid) == []  # no worker goes on writing into --out
+    assert f"pid {driver.pid} on" in (out / ".bench.lock").read_text()  # the dead driver's stale lock
+    rerun = bench(out, tmp_path / "none", "--seeds", "0-2", "--policies", "random", "--workers", "1")
+    assert main(rerun) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (summary["trials"], summary["failed"]) == (3, 0)

@@ -20,6 +20,7 @@ from perception.errors import ConfigError
 from ..engine import StopRule
 from ..policies import HUMAN
 from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
+from .lock import OutLock
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .runners import Outcome, Runner
@@ -205,8 +206,15 @@ class Progress(Protocol):
 
 
 def run_bench(plan: BenchPlan, runner: Runner, progress: Progress | None = None) -> BenchRun:
-    """Run what --out does not hold yet and write the reports; Ctrl-C ends it with what finished."""
+    """Run what --out does not hold yet and write the reports; Ctrl-C ends it with what finished.
+    The bench holds --out's lock throughout: a second bench there would clear this one's running
+    trials as torn."""
     plan.out.mkdir(parents=True, exist_ok=True)
+    with OutLock(plan.out):
+        return _run_locked(plan, runner, progress)
+
+
+def _run_locked(plan: BenchPlan, runner: Runner, progress: Progress | None) -> BenchRun:
     done, todo = resume(plan)
     humans, skipped = human_results(plan)
     results: list[TrialResult] = list(done)

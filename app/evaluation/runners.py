@@ -7,9 +7,14 @@ On Ctrl-C both drop the queue and stop the running trials, which stay torn for t
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import os
 import signal
+import sys
 import tempfile
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -73,9 +78,32 @@ def guarded(trial: Callable[[TrialSpec], T], spec: TrialSpec) -> tuple[TrialSpec
         return spec, _describe(error)
 
 
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the driver, which cancels the queue and stops them in one place."""
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _worker_start(driver: int) -> None:
+    """Workers leave Ctrl-C to the driver, which cancels the queue and stops them in one place; and
+    they die with the driver, however it ends (SIGKILL included): a reparented worker would go on
+    running queued trials into an --out that another bench may hold by now.
+
+    On Linux the kernel kills the worker when the process that spawned it exits (prctl
+    PR_SET_PDEATHSIG; the pool spawns its workers from the driver's main thread, whose end is the
+    driver's end). Elsewhere a thread watches for the worker being reparented."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform == "linux":
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    else:
+        threading.Thread(target=_watch_driver, args=(driver,), name="watch-driver", daemon=True).start()
+    if os.getppid() != driver:  # the driver died before the death signal was armed
+        os._exit(1)
+
+
+def _watch_driver(driver: int) -> None:
+    while os.getppid() == driver:
+        time.sleep(0.2)
+    os._exit(1)
 
 
 class LocalRunner:
@@ -85,7 +113,9 @@ class LocalRunner:
         self.workers, self.trial = workers, trial
 
     def run(self, specs: Sequence[TrialSpec]) -> Iterator[tuple[TrialSpec, Outcome]]:
-        pool = ProcessPoolExecutor(min(self.workers, len(specs)), get_context("spawn"), _ignore_sigint)
+        pool = ProcessPoolExecutor(
+            min(self.workers, len(specs)), get_context("spawn"), _worker_start, (os.getpid(),)
+        )
         futures = {pool.submit(guarded, self.trial, spec): spec for spec in specs}
         try:
             for future in as_completed(futures):
