@@ -61,8 +61,18 @@ def cmd_trial(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _stop_on_sigterm() -> None:
+    """A stop from a service manager or `kill` ends the command like Ctrl-C: the same cleanup runs
+    (for `serve`, the open trial's outcome is written), instead of the process just vanishing."""
+    signal.signal(signal.SIGTERM, _interrupt)
+
+
 def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
-    """Keep a server thread alive until Ctrl-C, then close everything in order."""
+    """Keep a server thread alive until Ctrl-C (or SIGTERM), then close everything in order."""
     try:
         while True:
             time.sleep(1.0)
@@ -84,6 +94,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     token = access_token(args.host, args.allow_remote)
     check_port_free(args.host, args.port)  # before building the world, not after
+    _stop_on_sigterm()
     request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
     rig = open_rig(request, lambda line: print(line, file=sys.stderr))
     rig.camera = LiveCamera(rig.camera)
@@ -113,10 +124,6 @@ def _announce(what: str, host: str, port: int, token: str | None, detail: str = 
     print(f"{what} on {page_url(host, port, token)}{detail}; Ctrl-C to stop", file=sys.stderr, flush=True)
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
     from .evaluation.bench import BenchPlan, default_workers, run_bench
     from .evaluation.progress import ProgressBar
@@ -134,7 +141,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     workers = default_workers(args.workers)
     # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
     # worker processes are stopped, instead of orphans finishing trials into a folder nobody reads.
-    signal.signal(signal.SIGTERM, _interrupt)
+    _stop_on_sigterm()
     if args.ray is not False:
         _require_ray()
         runner: LocalRunner | RayRunner = RayRunner(args.ray, workers)
@@ -188,6 +195,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(export_html(folders, Path(args.export)))
         return 0
     token = access_token(args.host, args.allow_remote)
+    _stop_on_sigterm()
     viewer = ReplayViewer(folders, args.host, args.port, token)
     _announce("replay", args.host, viewer.server.get_port(), token)
     return _serve_until_interrupted(viewer.stop)

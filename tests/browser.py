@@ -69,7 +69,35 @@ class RawClient:
         self.socket.send(msgspec.msgpack.encode(message))
 
     def press(self, handle) -> None:
-        self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": True}})
+        self.press_uuid(handle._impl.uuid)
+
+    def press_uuid(self, uuid: str) -> None:
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": True}})
+
+    def messages(self) -> Iterator[dict]:
+        """The server's messages as they arrive. viser's wire frame: [8 bytes] msgpack size,
+        [8 bytes] compressed size, zstd-compressed msgpack {"messages": [...]}, then binary buffers."""
+        import msgspec
+        import zstandard
+
+        while True:
+            frame = self.socket.recv(timeout=60)
+            compressed = int.from_bytes(frame[8:16], "little")
+            inner = zstandard.ZstdDecompressor().decompress(
+                frame[16 : 16 + compressed], max_output_size=int.from_bytes(frame[:8], "little")
+            )
+            yield from msgspec.msgpack.decode(inner)["messages"]
+
+    def buttons(self, *labels: str) -> dict[str, str]:
+        """The uuids of the buttons with these labels, for a client without handles (a server in
+        another process)."""
+        found: dict[str, str] = {}
+        for message in self.messages():
+            if message["type"] == "GuiButtonMessage" and message["props"]["label"] in labels:
+                found[message["props"]["label"]] = message["uuid"]
+                if len(found) == len(labels):
+                    break
+        return found
 
     def set_value(self, handle, value) -> None:
         self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}})

@@ -242,3 +242,67 @@ def test_serve_binds_loopback_by_default(tmp_path):
     finally:
         server.terminate()
         server.wait(timeout=20)
+
+
+def free_port() -> int:
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        return free.getsockname()[1]
+
+
+def start_command(*argv: str):
+    """`mword ARGV` in its own process, once it says it serves (its stderr line with Ctrl-C)."""
+    import subprocess
+    import sys
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", *argv], stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    for line in process.stderr:
+        if "Ctrl-C" in line:
+            return process
+    raise AssertionError(f"mword {argv[0]} ended before serving: {process.wait()}")
+
+
+def test_sigterm_ends_serve_like_ctrl_c_and_the_open_trial_gets_its_outcome(tmp_path):
+    import json
+    import signal
+
+    from .browser import RawClient
+
+    port = free_port()
+    server = start_command("serve", "--port", str(port), "--sessions", str(tmp_path))
+    try:
+        client = RawClient(port)
+        take, start = "Take control", "Start trial (reset / crumple)"
+        uuids = client.buttons(take, start)
+        client.press_uuid(uuids[take])
+        for message in client.messages():  # Start is enabled once control is ours
+            if message["type"] == "GuiUpdateMessage" and message["uuid"] == uuids[start]:
+                if message["updates"].get("disabled") is False:
+                    break
+        client.press_uuid(uuids[start])
+        deadline = time.monotonic() + 60
+        while not [p for p in tmp_path.glob("*/steps.jsonl") if p.read_text().endswith("\n")]:
+            assert time.monotonic() < deadline, "no trial started"
+            time.sleep(0.1)
+        server.send_signal(signal.SIGTERM)
+        stderr = server.communicate(timeout=30)[1]
+    finally:
+        server.kill()
+    assert server.returncode == 0 and "Traceback" not in stderr, stderr
+    (header,) = tmp_path.glob("*/session.json")
+    outcome = json.loads(header.read_text())["outcome"]
+    assert outcome["stop_reason"] == "stopped by the operator before the stop rule" and outcome["steps"] == 0
+
+
+def test_sigterm_ends_replay_like_ctrl_c(tmp_path):
+    import signal
+
+    from .test_bench import write_session
+
+    write_session(tmp_path / "session", [0.3, 0.32])
+    replay = start_command("replay", str(tmp_path / "session"), "--port", str(free_port()))
+    replay.send_signal(signal.SIGTERM)
+    stderr = replay.communicate(timeout=30)[1]
+    assert replay.returncode == 0 and "Traceback" not in stderr, stderr
