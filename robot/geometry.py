@@ -11,6 +11,7 @@ then sits one radius above that point. Depth is only ever a check.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +20,9 @@ import numpy as np
 
 from perception.errors import MwordError
 from perception.strict import convert
+
+MAX_IMAGE_SIDE = 16384
+MAX_FOCAL_RATIO = 30  # fx ≤ 30 × the image's longest side: a field of view of at least ~2°
 
 
 class GeometryError(MwordError, ValueError):
@@ -63,11 +67,27 @@ class CameraIntrinsics:
         }
 
     def __post_init__(self) -> None:
-        if self.width <= 0 or self.height <= 0 or not (self.fx > 0 and self.fy > 0):
+        """Plausible for a real camera, or refused: intrinsics come from files (calibration,
+        session headers), and a 40000² image or a focal length of 1e6 px would size buffers or
+        aim pushes after a typo."""
+        if not (0 < self.width <= MAX_IMAGE_SIDE and 0 < self.height <= MAX_IMAGE_SIDE):
             raise GeometryError(
-                f"camera intrinsics need a positive image size and focal length, got "
-                f"{self.width}×{self.height} px, fx={self.fx} fy={self.fy}"
+                f"camera intrinsics: image size {self.width}×{self.height} px is not between 1 and "
+                f"{MAX_IMAGE_SIDE} px a side"
             )
+        longest = max(self.width, self.height)
+        if not (0 < self.fx <= MAX_FOCAL_RATIO * longest and 0 < self.fy <= MAX_FOCAL_RATIO * longest):
+            raise GeometryError(
+                f"camera intrinsics: focal length fx={self.fx} fy={self.fy} px is not between 0 and "
+                f"{MAX_FOCAL_RATIO}× the image's {longest} px (a field of view under 2°)"
+            )
+        if not (0 <= self.cx <= self.width and 0 <= self.cy <= self.height):
+            raise GeometryError(
+                f"camera intrinsics: principal point ({self.cx}, {self.cy}) is outside the "
+                f"{self.width}×{self.height} image"
+            )
+        if not all(math.isfinite(k) for k in self.distortion):
+            raise GeometryError(f"camera intrinsics: distortion {list(self.distortion)} is not all finite")
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "camera intrinsics") -> CameraIntrinsics:

@@ -3,21 +3,26 @@ sessions with missing frames, frame paths outside the folder and hostile text.""
 
 import json
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from app.cli import main
 from app.console.headless import wait_for
 from app.engine import StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, make_policy
 from app.replay import ReplayViewer, export_html, render_step
 from app.replay.export import script_json
 from app.replay.steps import session_config
-from app.session import load_session
+from app.session import SessionError, load_session
 from robot.sim.rig import open_sim_rig
 
 HOSTILE = "</script><script>alert(1)</script>"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -85,15 +90,16 @@ def test_a_frame_path_outside_the_session_is_not_opened(sessions, tmp_path):
     assert "outside the session folder" in step.text and cloth_fraction(step.image) == 0.0
 
 
-def test_script_json_cannot_close_the_script_element():
-    assert "</" not in script_json({"policy": HOSTILE}) and json.loads(script_json([HOSTILE])) == [HOSTILE]
+def test_script_json_cannot_close_the_script_element_and_stays_json():
+    for text in (HOSTILE, "<!-- a comment", "a & b > c"):
+        assert "<" not in script_json({"policy": text}) and json.loads(script_json([text])) == [text]
 
 
 def test_the_export_shows_hostile_session_text_as_text(browser, sessions, tmp_path):
     folder = copy_session(sessions[1], tmp_path)
     header = json.loads((folder / "session.json").read_text())
     (folder / "session.json").write_text(json.dumps({**header, "policy": HOSTILE}))
-    rewrite_steps(folder, lambda steps: steps[-1].update(policy=HOSTILE))
+    rewrite_steps(folder, lambda steps: steps[-1].update(policy=HOSTILE, fault="<!-- not a comment"))
     out = export_html([folder], tmp_path / "hostile.html")
     page = browser.new_page()
     dialogs = []
@@ -102,6 +108,8 @@ def test_the_export_shows_hostile_session_text_as_text(browser, sessions, tmp_pa
     page.wait_for_function("document.getElementById('frame-0').naturalWidth > 0")
     assert dialogs == []
     assert HOSTILE in page.inner_text("h3")
+    page.click("#next")
+    assert "fault: <!-- not a comment" in page.inner_text("#caption-0")
     page.close()
 
 
@@ -179,3 +187,136 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         page.close()
     finally:
         viewer.stop()
+
+
+def synthetic_session(folder, steps: int, side: int = 320, camera=None):
+    """A session of `steps` pushes with small grey frames (no cloth: mWORD skips them quickly)."""
+    (folder / "frames").mkdir(parents=True)
+    intrinsics = {"width": side, "height": side, "fx": 300.0, "fy": 300.0, "cx": side / 2, "cy": side / 2}
+    header = {
+        "format_version": 1,
+        "id": folder.name,
+        "policy": "random",
+        "task": "easy",
+        "seed": 0,
+        "reference_coverage": 0.4,
+        "camera": {"intrinsics": intrinsics if camera is None else camera},
+    }
+    (folder / "session.json").write_text(json.dumps(header))
+    frame = cv2.imencode(".jpg", np.full((side, side, 3), 90, np.uint8))[1].tobytes()
+    lines = []
+    for k in range(steps + 1):
+        (folder / "frames" / f"{k:04d}.jpg").write_bytes(frame)
+        lines.append(
+            json.dumps(
+                {"step": k, "coverage": 0.3, "relative_coverage": 0.75, "frame": f"frames/{k:04d}.jpg"}
+            )
+        )
+    (folder / "steps.jsonl").write_text("\n".join(lines) + "\n")
+    return folder
+
+
+def peak_rss_mb(code: str) -> float:
+    """Peak resident memory of `python -c code`, run under a parent of its own so no earlier child
+    of the test process counts."""
+    wrapper = (
+        "import resource, subprocess, sys;"
+        "done = subprocess.run([sys.executable, '-c', sys.argv[1]], stdout=subprocess.DEVNULL);"
+        "print(done.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", wrapper, code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    returncode, kilobytes = out.stdout.split()
+    assert returncode == "0", out.stderr[-2000:]
+    return int(kilobytes) / 1024
+
+
+@pytest.fixture(scope="module")
+def long_session(tmp_path_factory):
+    return synthetic_session(tmp_path_factory.mktemp("long") / "long", 3000)
+
+
+def test_a_3000_step_session_exports_in_bounded_memory(long_session, tmp_path):
+    out = tmp_path / "long.html"
+    argv = ["replay", str(long_session), "--export", str(out)]
+    code = f"from app.cli import main; raise SystemExit(main({argv!r}))"
+    assert peak_rss_mb(code) < 500
+    page = out.read_text()
+    data = json.loads(page.split('<script type="application/json" id="data">')[1].split("</script>")[0])
+    assert len(data[0]["frames"]) == len(data[0]["captions"]) == 3001
+    assert data[0]["frames"][0].startswith("data:image/jpeg;base64,")
+
+
+def test_scrubbing_a_3000_step_session_in_the_viewer_keeps_memory_bounded(long_session):
+    code = (
+        "from app.replay import ReplayViewer\n"
+        f"viewer = ReplayViewer([__import__('pathlib').Path({str(long_session)!r})], port=0)\n"
+        "for i in range(3001): viewer.rendered(0, i)\n"
+        "viewer.stop()"
+    )
+    assert peak_rss_mb(code) < 500
+
+
+@pytest.mark.parametrize(
+    "camera, message",
+    [
+        (
+            {"width": 40000, "height": 40000, "fx": 500.0, "fy": 500.0, "cx": 360.0, "cy": 360.0},
+            "image size 40000×40000",
+        ),
+        ({"width": 720, "height": 720, "fx": 500.0, "fy": 500.0, "cx": 1e9, "cy": 360.0}, "principal point"),
+        ({"width": 720, "height": 720, "fx": 1e6, "fy": 1e6, "cx": 360.0, "cy": 360.0}, "focal length"),
+    ],
+    ids=["huge-image", "cx-1e9", "focal-1e6"],
+)
+def test_implausible_session_intrinsics_are_one_line_for_export_and_viewer(tmp_path, capsys, camera, message):
+    folder = synthetic_session(tmp_path / "odd", 1, camera=camera)
+    assert main(["replay", str(folder), "--export", str(tmp_path / "odd.html")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "camera.intrinsics" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "odd.html").exists()
+    with pytest.raises(SessionError, match=message):
+        ReplayViewer([folder], port=0)
+
+
+def test_a_placeholder_is_capped_in_size_whatever_the_camera(tmp_path):
+    camera = {"width": 16000, "height": 12000, "fx": 9000.0, "fy": 9000.0, "cx": 8000.0, "cy": 6000.0}
+    folder = synthetic_session(tmp_path / "big", 1, camera=camera)
+    (folder / "frames" / "0001.jpg").unlink()
+    session = load_session(folder)
+    assert render_step(session, 1, session_config(session)).image.shape == (960, 1280, 3)
+
+
+def test_the_viewer_shows_session_text_as_text_and_fetches_no_image_it_names(browser, tmp_path):
+    import http.server
+    import threading
+
+    fetched = []
+
+    class Recorder(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):  # noqa: N802 — the http.server name
+            fetched.append(self.path)
+            self.send_response(404)
+            self.end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    site = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Recorder)
+    threading.Thread(target=site.serve_forever, daemon=True).start()
+    markdown = f"![x](http://127.0.0.1:{site.server_port}/tracker.png) **bold**"
+    folder = synthetic_session(tmp_path / "marked", 1)
+    rewrite_steps(folder, lambda steps: steps[0].update(fault=markdown))
+    viewer = ReplayViewer([folder], port=0)
+    try:
+        page = browser.new_page()
+        page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
+        page.get_by_text("step 0 of 1").first.wait_for(timeout=30_000)
+        assert page.get_by_text(f"fault: {markdown}").count() == 1  # as typed, not rendered
+        page.wait_for_timeout(1000)
+        assert fetched == []
+        page.close()
+    finally:
+        viewer.stop()
+        site.shutdown()

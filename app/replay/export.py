@@ -3,8 +3,8 @@ drawn) embedded, a large step slider, play/pause, the per-step facts and an SVG 
 axis titles, legend, target line and a cursor on the current step; no server, no network.
 
 Session text (policy names, messages) is data, never markup: it travels as JSON inside
-<script type="application/json"> with every "</" written "<\\/" (so no text can close the
-script element) and is put on the page with textContent only.
+<script type="application/json"> with every "<" written "\\u003c" (so no text can close the
+script element or open a comment in it) and is put on the page with textContent only.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from ..session import SessionError, load_session
-from .steps import relatives, render_step, session_config, session_title
+from .steps import image_size, relatives, render_step, session_config, session_title
 from .viewer import hex_colour
 
 
@@ -29,32 +29,47 @@ def _jpeg_data_uri(image: np.ndarray) -> str:
 
 
 def script_json(value: object) -> str:
-    """JSON safe inside a <script> element."""
-    return json.dumps(value).replace("</", "<\\/").replace("<!--", "<\\!--")
+    """JSON safe inside a <script> element: every "<" (and ">", "&") written as its \\u escape, so
+    no session text can close the element ("</script>") or open an HTML comment ("<!--") in it,
+    and the text stays valid JSON that parses back to itself. Outside strings JSON has no "<"."""
+    return json.dumps(value).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
 def export_html(folders: list[Path], out: Path) -> Path:
-    columns = []
-    for folder in folders:
-        session = load_session(folder)
+    """Write the page as it goes: one step's frame is rendered, encoded and written before the
+    next is read, so memory stays that of one frame whatever the session's length."""
+    sessions = [load_session(folder) for folder in folders]
+    for session in sessions:
         if not session.steps:
-            raise SessionError(f"{folder}: the session has no steps yet")
-        config = session_config(session)
-        steps = [render_step(session, i, config) for i in range(len(session.steps))]
-        target = (session.header.get("config", {}).get("stop") or {}).get("target_relative_coverage", 0.99)
-        columns.append(
-            {
-                "title": session_title(session),
-                "colour": hex_colour(str(session.header.get("policy"))),
-                "frames": [_jpeg_data_uri(s.image) for s in steps],
-                "captions": [s.text for s in steps],
-                "relatives": relatives(session),
-                "target": target,
-            }
-        )
+            raise SessionError(f"{session.folder}: the session has no steps yet")
+        image_size(session)  # a header with implausible intrinsics is refused before any writing
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(TEMPLATE.replace("__DATA__", script_json(columns)), encoding="utf-8")
+    head, tail = TEMPLATE.split("__DATA__")
+    try:
+        with open(out, "w", encoding="utf-8") as page:
+            page.write(head + "[")
+            for k, session in enumerate(sessions):
+                page.write(("," if k else "") + '{"frames":[')
+                config, captions = session_config(session), []
+                for i in range(len(session.steps)):
+                    step = render_step(session, i, config)
+                    page.write(("," if i else "") + script_json(_jpeg_data_uri(step.image)))
+                    captions.append(step.text)
+                stop = session.header.get("config", {}).get("stop") or {}
+                rest = {
+                    "title": session_title(session),
+                    "colour": hex_colour(str(session.header.get("policy"))),
+                    "captions": captions,
+                    "relatives": relatives(session),
+                    "target": stop.get("target_relative_coverage", 0.99),
+                }
+                page.write("]" + "".join(f",{script_json(key)}:{script_json(v)}" for key, v in rest.items()))
+                page.write("}")
+            page.write("]" + tail)
+    except BaseException:
+        out.unlink(missing_ok=True)  # no half page left behind
+        raise
     return out
 
 

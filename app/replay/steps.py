@@ -18,11 +18,13 @@ import numpy as np
 from perception import MwordConfig, OverlayLayers, PerceptionError, analyze, draw_overlay
 from perception.errors import USER_ERRORS, ConfigError
 from perception.overlay import BLACK, WHITE, actor_colour, draw_action
+from robot.geometry import CameraIntrinsics
 from robot.image_files import read_image
 
-from ..session import Session, StepRecord
+from ..session import HEADER, Session, SessionError, StepRecord
 
 LAYERS = OverlayLayers(action=False)
+PLACEHOLDER_SIDE = 1280
 
 
 @dataclass(frozen=True)
@@ -39,12 +41,25 @@ def session_config(session: Session) -> MwordConfig:
 
 
 def image_size(session: Session) -> tuple[int, int]:
-    intrinsics = session.header.get("camera", {}).get("intrinsics", {})
-    return int(intrinsics.get("width", 720)), int(intrinsics.get("height", 720))
+    """The session camera's image size (720² for a session that recorded none). Its intrinsics are
+    range-checked as any camera's are: a header that declares 40000² pixels is refused in one line
+    instead of sizing the viewer and its placeholders after it."""
+    camera = session.header.get("camera")
+    data = camera.get("intrinsics") if isinstance(camera, dict) else None
+    if data is None:
+        return 720, 720
+    try:
+        intrinsics = CameraIntrinsics.from_dict(data, f"{session.folder / HEADER}: camera.intrinsics")
+    except ConfigError as error:
+        raise SessionError(str(error)) from None
+    return intrinsics.width, intrinsics.height
 
 
 def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
-    width, height = size
+    """A grey image with the reason, in the frame's aspect but never more than PLACEHOLDER_SIDE
+    pixels a side: a session of missing frames costs little memory whatever its camera."""
+    scale = min(1.0, PLACEHOLDER_SIDE / max(size))
+    width, height = max(1, round(size[0] * scale)), max(1, round(size[1] * scale))
     image = np.full((height, width, 3), 60, np.uint8)
     cv2.putText(
         image,

@@ -7,6 +7,7 @@ from __future__ import annotations
 import html
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,13 @@ from ..session import Session, SessionError, load_session
 from .steps import image_size, relatives, render_step, session_config, session_title
 
 PLAY_PERIOD_S = 0.8
+CACHED_STEPS = 64  # rendered steps kept, all sessions together (each at most a frame's size)
+
+
+def plain_text(text: str) -> str:
+    """Session text as HTML that shows it as typed: escaped, and in an HTML block rather than
+    markdown, so `![x](http://…)` in a session is text and no image is ever fetched."""
+    return f'<span style="white-space: pre-wrap">{html.escape(text)}</span>'
 
 
 def hex_colour(actor: str) -> str:
@@ -62,10 +70,10 @@ class ReplayViewer:
             if not session.steps:
                 raise SessionError(f"{folder}: the session has no steps yet")
         self.configs = [session_config(s) for s in self.sessions]
-        width, height = image_size(self.sessions[0])
+        width, height = [image_size(s) for s in self.sessions][0]  # every header checked
         self.layout = ImageLayout(width, height, len(self.sessions))
         self.longest = max(len(s.steps) for s in self.sessions)
-        self._cache: dict[tuple[int, int], tuple[np.ndarray, str]] = {}
+        self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, str]] = OrderedDict()
         self._lock = threading.Lock()
         self.pages: dict[int, ReplayPage] = {}
         self.server = start_server(host, port, token)
@@ -85,11 +93,17 @@ class ReplayViewer:
         return max(self.pages.values(), key=lambda p: p.client.client_id).step if self.pages else -1
 
     def rendered(self, k: int, index: int) -> tuple[np.ndarray, str]:
+        """Session k's step, rendered; the CACHED_STEPS most recent ones are kept, so scrubbing
+        through a long session costs a few frames of memory, not all of them."""
         with self._lock:
             key = (k, index)
-            if key not in self._cache:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+            else:
                 step = render_step(self.sessions[k], index, self.configs[k])
                 self._cache[key] = (cv2.cvtColor(step.image, cv2.COLOR_BGR2RGB), step.text)
+                if len(self._cache) > CACHED_STEPS:
+                    self._cache.popitem(last=False)
             return self._cache[key]
 
     def _connect(self, client: viser.ClientHandle) -> None:
@@ -104,7 +118,7 @@ class ReplayViewer:
         for session in self.sessions:
             colour = hex_colour(str(session.header.get("policy")))
             gui.add_html(f'<b style="color:{colour}">{html.escape(session_title(session))}</b>')
-            captions.append(gui.add_markdown(""))
+            captions.append(gui.add_html(""))
         series = [viser.uplot.Series(label="step")]
         series += [
             viser.uplot.Series(
@@ -158,7 +172,7 @@ class ReplayViewer:
                 image, text = self.rendered(k, len(session.steps) - 1)
                 text = f"finished at step {len(session.steps) - 1} · " + text
             page.images[k].image = image
-            page.captions[k].content = html.escape(text)
+            page.captions[k].content = plain_text(text)
         page.plot.data = plot_series(self.sessions, index)
         if int(page.slider.value) != index:
             page.slider.value = index
