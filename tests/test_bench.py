@@ -213,6 +213,7 @@ def test_a_failing_trial_is_recorded_as_failed_and_the_others_go_on(tmp_path):
         (["bench", "--seeds", "5-1"], "the range 5-1 is empty"),
         (["bench", "--seeds", ""], "use a range like 0-19"),
         (["bench", "--seeds", "0-3,2"], "2 given more than once"),
+        (["bench", "--seeds", "0-99999999999"], "more than 1,000,000 seeds"),
         (["bench", "--policies", "mword,mword"], "mword given more than once"),
         (["bench", "--workers", "-1"], "--workers -1"),
         (["bench", "--policies", "mword,random", "--baseline", "human"], "--baseline human is not among"),
@@ -324,3 +325,10 @@ def test_a_killed_bench_takes_its_workers_with_it_and_a_rerun_takes_over_its_loc
     assert main(rerun) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert (summary["trials"], summary["failed"]) == (3, 0)
+
+
+def test_a_long_seed_range_parses_in_linear_time():
+    """0-100000 took quadratic time (a count per seed); a subprocess bounds a regression's hang."""
+    code = "from app.evaluation.bench import parse_seeds; print(len(parse_seeds('0-100000,200000-300000')))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.stdout.strip() == "200002", done.stderr[-2000:]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +30,14 @@ from .trials import TASKS, TrialSpec
 SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
 
 
+MAX_SEEDS = (
+    1_000_000  # far more than any bench runs (0-999 and 1000-1999 are the sets), far less than memory holds
+)
+
+
 def parse_seeds(text: str) -> tuple[int, ...]:
-    """'0-19', '0,3,5' or '2'; ranges ascend, seeds are ≥ 0 and given once."""
+    """'0-19', '0,3,5' or '2'; ranges ascend, seeds are ≥ 0 and given once, at most MAX_SEEDS in
+    all. Linear in the seeds given: the count is checked before a range is expanded."""
     seeds: list[int] = []
     for part in text.split(","):
         try:
@@ -41,8 +48,10 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             ) from None
         if high < low:
             raise ConfigError(f"seeds {text!r}: the range {part} is empty (write {high}-{low})")
+        if len(seeds) + (high - low + 1) > MAX_SEEDS:
+            raise ConfigError(f"seeds {text!r}: more than {MAX_SEEDS:,} seeds; give a smaller range")
         seeds.extend(range(low, high + 1))
-    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    repeated = sorted(seed for seed, count in Counter(seeds).items() if count > 1)
     if repeated:
         raise ConfigError(f"seeds {text!r}: {', '.join(map(str, repeated))} given more than once")
     return tuple(seeds)
