@@ -22,6 +22,19 @@ from robot.calibration import (
 from robot.geometry import CameraIntrinsics, make_pose
 from robot.protocols import Camera
 
+VIEWS = (3, 50)  # hand-eye needs ≥ 3; more than 50 adds time, not accuracy
+TILT_DEG = (1.0, 45.0)  # 15–30° works; beyond 45° the board leaves the view
+
+
+def check_orbit(count: int, tilt_deg: float) -> None:
+    """Refuse a capture plan before the robot moves (or is even connected)."""
+    if not VIEWS[0] <= count <= VIEWS[1]:
+        raise CalibrationError(f"--views {count}: capture {VIEWS[0]} to {VIEWS[1]} views")
+    if not TILT_DEG[0] <= tilt_deg <= TILT_DEG[1]:  # also refuses nan
+        raise CalibrationError(
+            f"--tilt {tilt_deg}: tilt {TILT_DEG[0]:g} to {TILT_DEG[1]:g} degrees between views"
+        )
+
 
 def orbit_poses(home: np.ndarray, count: int, tilt_deg: float, distance: float) -> list[np.ndarray]:
     """Flange poses tilted `tilt_deg` about axes all around, keeping the point `distance` along the
@@ -101,4 +114,4 @@ def calibrate_folder(
     return intrinsics, result
 
 
-__all__ = ["CalibrationError", "calibrate_folder", "capture_views", "orbit_poses", "report"]
+__all__ = ["CalibrationError", "calibrate_folder", "capture_views", "check_orbit", "orbit_poses", "report"]

@@ -204,11 +204,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from robot.calibration import Chessboard
 
-    from .calibrate import calibrate_folder, capture_views, report
+    from .calibrate import calibrate_folder, capture_views, check_orbit, report
 
     board = Chessboard.parse(args.board, args.square)
     folder = Path(args.from_dir) if args.from_dir else Path(args.save_views)
     if not args.from_dir:
+        check_orbit(args.views, args.tilt)
         from robot.franka import FrankaConfig, FrankaRobot
         from robot.realsense import RealSenseCamera
 

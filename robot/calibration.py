@@ -32,6 +32,9 @@ METHODS = {
 MIN_ROTATION_SPREAD_DEG = 10.0
 MAX_CONSISTENT_MM = 10.0
 RIGID_TOLERANCE = 1e-3  # a rotation read back from JSON is orthonormal far better than this
+MAX_CAMERA_OFFSET_M = 0.5  # a hand-mounted camera sits within this of the flange
+BOARD_CORNERS = (3, 60)  # OpenCV needs more than 2 inner corners a side
+BOARD_SQUARE_M = (0.002, 0.5)
 
 
 class CalibrationError(MwordError, ValueError):
@@ -47,6 +50,19 @@ class Chessboard:
     def object_points(self) -> np.ndarray:
         grid = np.mgrid[0 : self.columns, 0 : self.rows].T.reshape(-1, 2) * self.square
         return np.column_stack([grid, np.zeros(len(grid))]).astype(np.float32)
+
+    def __post_init__(self) -> None:
+        low, high = BOARD_CORNERS
+        if not (low <= self.columns <= high and low <= self.rows <= high):
+            raise CalibrationError(
+                f"board {self.columns}x{self.rows}: give inner corners COLUMNSxROWS, each {low} to {high} "
+                "(a 10×7-square board has 9x6)"
+            )
+        low_m, high_m = BOARD_SQUARE_M
+        if not low_m <= self.square <= high_m:  # also refuses nan
+            raise CalibrationError(
+                f"square {self.square}: give the square size in metres, {low_m} to {high_m}"
+            )
 
     @classmethod
     def parse(cls, text: str, square: float) -> Chessboard:
@@ -160,6 +176,7 @@ def solve_hand_eye(
                 f"given, {alt_mm:.1f} mm with the poses inverted; give base_T_tool (the flange in the base "
                 "frame), not tool_T_base"
             )
+    camera_mount(tool_T_cam, "the solved tool_T_cam")
     spread = rotation_spread_deg(base_T_tools)
     warnings = []
     if spread < MIN_ROTATION_SPREAD_DEG:
@@ -219,15 +236,30 @@ def rigid_pose(value: object, what: str) -> np.ndarray:
     return pose
 
 
+def camera_mount(value: object, what: str) -> np.ndarray:
+    """`value` as tool_T_cam: a rigid transform that puts the camera on the hand, not metres away
+    (a solve from bad views, or a typo in the file, would aim every push there)."""
+    pose = rigid_pose(value, what)
+    offset = float(np.linalg.norm(pose[:3, 3]))
+    if offset > MAX_CAMERA_OFFSET_M:
+        raise CalibrationError(
+            f"{what} puts the camera {offset:.3g} m from the flange (a hand-mounted camera is within "
+            f"{MAX_CAMERA_OFFSET_M} m); recalibrate"
+        )
+    return pose
+
+
 def load_calibration(path: str | Path) -> tuple[CameraIntrinsics, np.ndarray]:
     path = Path(path)
+    if path.is_dir():
+        raise CalibrationError(f"{path} is a folder; give the calibration file `mword calibrate` wrote")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        intrinsics = CameraIntrinsics.from_dict(data["intrinsics"])
+        intrinsics = CameraIntrinsics.from_dict(data["intrinsics"], f"{path}: intrinsics")
         raw_tool_T_cam = data["tool_T_cam"]
     except (OSError, UnicodeDecodeError, KeyError, ValueError, TypeError) as error:
         raise CalibrationError(f"{path}: not a calibration file from `mword calibrate` ({error})") from None
-    return intrinsics, rigid_pose(raw_tool_T_cam, f"{path}: tool_T_cam")
+    return intrinsics, camera_mount(raw_tool_T_cam, f"{path}: tool_T_cam")
 
 
 def load_views(folder: str | Path) -> tuple[list[np.ndarray], list[np.ndarray]]:

@@ -208,3 +208,46 @@ def test_a_recorded_camera_without_a_robot_is_offline_analysis(tmp_path):
     assert backend.camera.read().image.shape == images[0].shape
     with pytest.raises(TargetRefused, match="no robot to move"):
         backend.robot.check_push(Push.of((0.5, 0.0, 0.023), (1.0, 0.0), 0.05))
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--board", "0x-1"], "board 0x-1: give inner corners COLUMNSxROWS, each 3 to 60"),
+        (["--board", "9x6", "--square", "nan"], "square nan"),
+        (["--board", "9x6", "--square", "-1"], "square -1.0"),
+        (["--views", "0"], "--views 0: capture 3 to 50 views"),
+        (["--views", "100000"], "--views 100000"),
+        (["--tilt", "nan"], "--tilt nan"),
+        (["--tilt", "-5"], "--tilt -5.0"),
+        (["--tilt", "1000"], "--tilt 1000.0"),
+    ],
+)
+def test_calibrate_refuses_implausible_board_and_capture_arguments_before_any_device(argv, message):
+    run = mword("calibrate", "--robot-host", "192.0.2.1", *argv)  # no robot is ever reached
+    assert run.returncode == 2 and message in run.stderr, run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda data: data["tool_T_cam"][0].__setitem__(3, 100.0), "puts the camera 100 m from the flange"),
+        (lambda data: data["intrinsics"].update(fx=1e6, fy=1e6), "focal length"),
+        (lambda data: data["intrinsics"].update(cx=1e9), "principal point"),
+    ],
+    ids=["100-m-offset", "1e6-px-focal", "cx-1e9"],
+)
+def test_an_implausible_calibration_file_is_refused_in_one_line(tmp_path, calibration_file, change, message):
+    data = json.loads(Path(calibration_file).read_text())
+    change(data)
+    path = tmp_path / "odd.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(CalibrationError, match=message) as refused:
+        load_calibration(path)
+    assert "\n" not in str(refused.value)
+
+
+def test_a_folder_given_as_the_calibration_file_is_named_as_a_folder(tmp_path):
+    with pytest.raises(CalibrationError, match="is a folder"):
+        load_calibration(tmp_path)
