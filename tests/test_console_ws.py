@@ -203,3 +203,29 @@ def test_a_controller_that_stops_answering_loses_control(console):
     wait_for(lambda: console.control.holder is None, timeout=15, what="control lost")
     assert time.monotonic() - frozen <= sum(HEARTBEAT_S) + 2.0
     raw.close()
+
+
+def test_a_number_setting_of_the_wrong_type_is_refused_before_viser_casts_it(console):
+    """viser would cast `true`, 1.9 and "1" to the Seed's int 1 before any callback saw them."""
+    client, page = connect(console)
+    take_control(console, client, page)
+    cid = page.client.client_id
+    for name, value, refusal in [
+        ("seed", True, "seed must be a whole number, not True"),
+        ("seed", 1.9, "seed must be a whole number, not 1.9"),
+        ("seed", "1", "seed must be a whole number, not '1'"),
+        ("max_steps", True, "max_steps must be a whole number, not True"),
+        ("stretch_px", "120", "stretch_px must be a number, not '120'"),
+    ]:
+        console.messages[cid] = ""
+        client.set_value(page.panel.inputs[name], value)
+        wait_for(lambda refusal=refusal: refusal in console.messages.get(cid, ""), what=refusal)
+    assert (console.state.settings.seed, console.state.settings.max_steps) == (0, 20)
+    assert console.state.settings.stretch_px == 90.0
+    assert page.panel.inputs["seed"].value == 0 and page.panel.inputs["max_steps"].value == 20
+    client.set_value(page.panel.inputs["seed"], 3)  # a whole number still goes through
+    wait_for(lambda: console.state.settings.seed == 3, what="the seed edit")
+    client.set_value(page.panel.inputs["seed"], 0)
+    wait_for(lambda: console.state.settings.seed == 0, what="the seed back")
+    console.control.lose(cid, "test over")
+    client.close()

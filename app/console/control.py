@@ -13,6 +13,9 @@ import threading
 from collections.abc import Callable
 from typing import Any, Literal
 
+import viser
+from viser._messages import GuiUpdateMessage
+
 from perception.errors import USER_ERRORS
 
 from ..actions import ActionError
@@ -118,3 +121,36 @@ def guarded(
         after()
 
     return callback
+
+
+def check_before_cast(
+    client: viser.ClientHandle,
+    inputs: dict[str, Any],
+    check: Callable[[str, Any], None],
+    refused: Callable[[str, BadMessage], None],
+) -> None:
+    """Check what a page sent for these inputs before viser casts it.
+
+    viser 1.1.1 casts a GuiUpdateMessage's value to the input's Python type before any callback
+    runs (`int(True)`, `int(1.9)` and `int("1")` are all 1) and applies it, so a callback cannot
+    tell a 1 from a `true`. This handler goes first in the client connection's handler list (viser
+    calls them in order, with the one message): a value `check` refuses is taken out of the message,
+    so viser applies and broadcasts nothing, the page is sent the kept value back and `refused` is
+    told. It reaches into viser's connection (`_incoming_handlers`), so it is tied to viser 1.1.1.
+    """
+    names = {handle._impl.uuid: name for name, handle in inputs.items()}
+
+    def before_viser(client_id: int, message: GuiUpdateMessage) -> None:
+        name = names.get(message.uuid)
+        if name is None or "value" not in message.updates:
+            return
+        try:
+            check(name, message.updates["value"])
+        except BadMessage as error:
+            del message.updates["value"]
+            connection = client._websock_connection
+            connection.queue_message(GuiUpdateMessage(message.uuid, {"value": inputs[name].value}))
+            refused(name, error)
+
+    handlers = client._websock_connection._incoming_handlers
+    handlers.setdefault(GuiUpdateMessage, []).insert(0, before_viser)  # type: ignore[arg-type]

@@ -15,9 +15,10 @@ import viser
 
 from ..policies import HUMAN, available_policies
 from . import status
-from .control import BadMessage
+from .control import BadMessage, check_before_cast, log
 from .panel import SETTINGS, ClientPanel, PanelView
 from .picture import Marks, Picture
+from .settings import NUMBERS, check_sent
 from .view import fit, keep_flat
 
 if TYPE_CHECKING:
@@ -82,6 +83,12 @@ class Pages:
                     revert=lambda event, name=name: panel.revert(name, c.state.settings.values()[name]),
                 )
             )
+        check_before_cast(
+            client,
+            {name: panel.inputs[name] for name in NUMBERS},
+            check_sent,
+            lambda name, error: self._refused(client, error),
+        )
         for box in panel.layers.values():
             box.on_update(lambda _: None)  # read per frame: the page's own view
         panel.reset_view.on_click(lambda event: fit(client, c.layout))
@@ -90,6 +97,12 @@ class Pages:
         with self._lock:
             self.pages[client.client_id] = page
         self.refresh()
+
+    def _refused(self, client: viser.ClientHandle, error: BadMessage) -> None:
+        """A number the page sent with the wrong type (on viser's event loop: the status line
+        follows at the frame loop's next refresh, which takes locks the loop must not wait on)."""
+        log.warning("bad message from client %s: %s", client.client_id, error)
+        self.console.notify(client, "Bad input", str(error), "red")
 
     def _edit(self, name: str, event: Any) -> None:
         c = self.console

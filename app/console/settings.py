@@ -41,6 +41,19 @@ LIMITS = {
 }
 
 
+NUMBERS = tuple(LIMITS)
+WHOLE = ("seed", "max_steps")
+
+
+def check_sent(name: str, value: Any) -> None:
+    """A number setting as the page sent it, before viser's cast (see `control.check_before_cast`):
+    a JSON integer for the whole-number settings, a JSON number for the others; never `true`,
+    never a string, whatever they would cast to."""
+    whole = name in WHOLE
+    if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)):
+        raise BadMessage(f"{name} must be {'a whole number' if whole else 'a number'}, not {value!r}")
+
+
 def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
     if name in ("actor", "task"):
         options = actors if name == "actor" else TASKS
@@ -52,7 +65,7 @@ def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
     low, high = LIMITS[name]
     if not low <= value <= high:
         raise BadMessage(f"{name} must be between {low} and {high}, not {value}")
-    if name in ("seed", "max_steps"):
+    if name in WHOLE:
         if value != int(value):
             raise BadMessage(f"{name} must be a whole number, not {value}")
         return int(value)
