@@ -154,6 +154,8 @@ class FrankaConfig:
         from perception.strict import convert
 
         path = Path(path)
+        if path.is_dir():
+            raise ConfigError(f"{path} is a folder; give the Franka config file (JSON)")
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:

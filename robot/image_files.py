@@ -57,6 +57,8 @@ def decode_image(data: bytes, where: str, flags: int = cv2.IMREAD_UNCHANGED) -> 
 def read_image(path: str | Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
     """Read an image file as uint8 (grey, BGR or BGRA as stored); 16-bit images are scaled to 8."""
     path = Path(path)
+    if path.is_dir():
+        raise ImageFileError(f"{path} is a folder; give an image file")
     if not path.is_file():
         raise ImageFileError(f"{path}: no such file")
     image = decode_image(path.read_bytes(), str(path), flags)

@@ -39,6 +39,7 @@ def test_bad_inputs_give_one_clear_line_and_no_traceback(tmp_path):
     cv2.imwrite(str(tiny), cv2.imread(str(SAMPLE))[:50, :50])
     cases = [
         ((str(tmp_path / "missing.png"),), "no such file"),
+        ((str(tmp_path),), f"{tmp_path} is a folder; give an image file"),
         ((str(text),), "not a readable image"),
         ((str(tiny),), "too small"),
         ((str(SAMPLE), "--hsv-lo", "1,2"), "both --hsv-lo and --hsv-hi"),

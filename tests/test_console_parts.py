@@ -162,12 +162,35 @@ def test_a_remote_host_needs_the_flag_and_gets_a_token():
     assert len(access_token("0.0.0.0", allow_remote=True)) >= 16
 
 
-def test_a_remote_console_warns_and_prints_its_token_url(capsys):
+def test_a_remote_console_warns_and_prints_its_token_url_at_an_address_that_opens(capsys):
     from app.cli import _announce
 
+    other = non_loopback_address()
+    if other is None:
+        pytest.skip("this machine has no non-loopback IPv4 address to show")
     _announce("mword console", "0.0.0.0", 8080, "tok123")
     err = capsys.readouterr().err
-    assert "anyone on that network" in err and "http://0.0.0.0:8080/tok123/" in err
+    assert "anyone on that network" in err and f"http://{other}:8080/tok123/" in err  # not 0.0.0.0
+
+
+def test_viser_prints_no_banner_of_its_own_with_a_url_the_gate_refuses(tmp_path):
+    """viser's banner said http://localhost:PORT (no token) for a remote bind: only ours is printed."""
+    import subprocess
+    import sys
+
+    from .test_bench import write_session
+
+    write_session(tmp_path / "session", [0.3, 0.32])
+    command = ["replay", str(tmp_path / "session"), "--host", "0.0.0.0", "--allow-remote", "--port", "0"]
+    replay = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    for line in replay.stderr:
+        if "Ctrl-C" in line:
+            break
+    replay.terminate()
+    stdout, _ = replay.communicate(timeout=30)
+    assert "localhost" not in stdout and "viser (listening" not in stdout
 
 
 def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):

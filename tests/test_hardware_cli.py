@@ -248,6 +248,8 @@ def test_an_implausible_calibration_file_is_refused_in_one_line(tmp_path, calibr
     assert "\n" not in str(refused.value)
 
 
-def test_a_folder_given_as_the_calibration_file_is_named_as_a_folder(tmp_path):
+def test_a_folder_given_as_the_calibration_or_robot_config_file_is_named_as_a_folder(tmp_path):
     with pytest.raises(CalibrationError, match="is a folder"):
         load_calibration(tmp_path)
+    run = mword("serve", "--backend", "franka", "--robot-config", str(tmp_path), "--port", "0")
+    assert run.returncode == 2 and f"{tmp_path} is a folder; give the Franka config file" in run.stderr

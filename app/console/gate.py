@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import http
+import io
 import ipaddress
 import secrets
 import socket
@@ -145,7 +146,10 @@ def start_server(host: str, port: int, token: str | None = None) -> viser.ViserS
     check_port_free(host, port)
     with _construction:
         gate = Gate(port, token, is_loopback(host))
-        with _gated_serve(gate):
+        # viser prints its own banner to stdout whatever `verbose` says, with `localhost` for a
+        # wildcard bind and without the token: a URL the gate refuses. The command prints the
+        # right one (`page_url`) instead.
+        with _gated_serve(gate), contextlib.redirect_stdout(io.StringIO()):
             server = viser.ViserServer(host=host, port=port, verbose=False)
     if port and server.get_port() != port:  # taken between the check and the bind
         server.stop()
@@ -153,6 +157,20 @@ def start_server(host: str, port: int, token: str | None = None) -> viser.ViserS
     return server
 
 
+def shown_host(host: str) -> str:
+    """The address to print for a bind: a wildcard (0.0.0.0, ::) is no address an operator can
+    open, so the machine's address on its outgoing interface (or else its name) stands for it."""
+    if host not in ("0.0.0.0", "::"):
+        return host
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.1", 9))  # picks the outgoing interface; no packet is sent
+            return probe.getsockname()[0]
+        except OSError:
+            return socket.gethostname()
+
+
 def page_url(host: str, port: int, token: str | None) -> str:
+    host = shown_host(host)
     shown = f"[{host}]" if ":" in host else host
     return f"http://{shown}:{port}/" + (f"{token}/" if token else "")
