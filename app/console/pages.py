@@ -4,6 +4,7 @@ connect, wiring their callbacks to the console, and showing each the state as it
 from __future__ import annotations
 
 import html
+import logging
 import threading
 import time
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ import viser
 
 from ..policies import HUMAN, available_policies
 from . import status
-from .control import BadMessage, check_before_cast, log
+from .control import BadMessage, check_before_cast
 from .panel import SETTINGS, ClientPanel, PanelView
 from .picture import Marks, Picture
 from .settings import NUMBERS, check_sent
@@ -23,6 +24,8 @@ from .view import fit, keep_flat
 
 if TYPE_CHECKING:
     from .console import Console
+
+log = logging.getLogger("mword.console")
 
 STEPS_HEADER = "| step | actor | rC | note |\n|---|---|---|---|"
 PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(

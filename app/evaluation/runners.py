@@ -2,7 +2,8 @@
 
 Both run the same function (`bench_trial`, around `app.evaluation.trials.run_trial`) and yield each trial's
 result as it finishes, or the one-line reason it failed, so one failure never stops the others.
-On Ctrl-C both drop the queue and stop the running trials, which stay torn for the next run.
+On Ctrl-C both drop the queue and stop the running trials, which stay torn for the next run;
+local workers also die with their driver however it ends (a SIGKILL included).
 """
 
 from __future__ import annotations
