@@ -28,7 +28,8 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from perception.errors import MwordError
+from perception.errors import ConfigError, MwordError
+from robot.geometry import CameraIntrinsics
 from robot.image_files import encode_image
 
 from .records import (
@@ -247,7 +248,15 @@ def read_header(path: Path) -> SessionHeader:
         raise SessionError(f"{path}: format_version {version!r} is not one this version reads ({readable})")
     if version == 1:
         raw = upgrade_v1_header(raw)
-    return _convert(raw, str(path), SessionHeader)
+    header: SessionHeader = _convert(raw, str(path), SessionHeader)
+    if header.camera is not None:  # as plausible as any camera's, or nothing sizes itself after it
+        try:
+            CameraIntrinsics.from_dict(
+                msgspec.structs.asdict(header.camera.intrinsics), f"{path}: camera.intrinsics"
+            )
+        except ConfigError as error:
+            raise SessionError(str(error)) from None
+    return header
 
 
 def load_session(folder: str | Path) -> Session:

@@ -4,6 +4,7 @@ port rules."""
 
 import socket
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -170,12 +171,35 @@ def test_a_remote_host_needs_the_flag_and_gets_a_token():
     assert len(access_token("0.0.0.0", allow_remote=True)) >= 16
 
 
-def test_a_remote_console_warns_and_prints_its_token_url(capsys):
+def test_a_remote_console_warns_and_prints_its_token_url_at_an_address_that_opens(capsys):
     from app.cli import _announce
 
+    other = non_loopback_address()
+    if other is None:
+        pytest.skip("this machine has no non-loopback IPv4 address to show")
     _announce("mword console", "0.0.0.0", 8080, "tok123")
     err = capsys.readouterr().err
-    assert "anyone on that network" in err and "http://0.0.0.0:8080/tok123/" in err
+    assert "anyone on that network" in err and f"http://{other}:8080/tok123/" in err  # not 0.0.0.0
+
+
+def test_viser_prints_no_banner_of_its_own_with_a_url_the_gate_refuses(tmp_path):
+    """viser's banner said http://localhost:PORT (no token) for a remote bind: only ours is printed."""
+    import subprocess
+    import sys
+
+    from .test_bench import write_session
+
+    write_session(tmp_path / "session", [0.3, 0.32])
+    command = ["replay", str(tmp_path / "session"), "--host", "0.0.0.0", "--allow-remote", "--port", "0"]
+    replay = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    for line in replay.stderr:
+        if "Ctrl-C" in line:
+            break
+    replay.terminate()
+    stdout, _ = replay.communicate(timeout=30)
+    assert "localhost" not in stdout and "viser (listening" not in stdout
 
 
 def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
@@ -250,3 +274,67 @@ def test_serve_binds_loopback_by_default(tmp_path):
     finally:
         server.terminate()
         server.wait(timeout=20)
+
+
+def free_port() -> int:
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        return free.getsockname()[1]
+
+
+def start_command(*argv: str):
+    """`mword ARGV` in its own process, once it says it serves (its stderr line with Ctrl-C)."""
+    import subprocess
+    import sys
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", *argv], stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    for line in process.stderr:
+        if "Ctrl-C" in line:
+            return process
+    raise AssertionError(f"mword {argv[0]} ended before serving: {process.wait()}")
+
+
+def test_sigterm_ends_serve_like_ctrl_c_and_the_open_trial_gets_its_outcome(tmp_path):
+    import json
+    import signal
+
+    from .browser import RawClient
+
+    port = free_port()
+    server = start_command("serve", "--port", str(port), "--sessions", str(tmp_path))
+    try:
+        client = RawClient(port)
+        take, start = "Take control", "Start trial (reset / crumple)"
+        uuids = client.buttons(take, start)
+        client.press_uuid(uuids[take])
+        for message in client.messages():  # Start is enabled once control is ours
+            if message["type"] == "GuiUpdateMessage" and message["uuid"] == uuids[start]:
+                if message["updates"].get("disabled") is False:
+                    break
+        client.press_uuid(uuids[start])
+        deadline = time.monotonic() + 60
+        while not [p for p in tmp_path.glob("*/steps.jsonl") if p.read_text().endswith("\n")]:
+            assert time.monotonic() < deadline, "no trial started"
+            time.sleep(0.1)
+        server.send_signal(signal.SIGTERM)
+        stderr = server.communicate(timeout=30)[1]
+    finally:
+        server.kill()
+    assert server.returncode == 0 and "Traceback" not in stderr, stderr
+    (header,) = tmp_path.glob("*/session.json")
+    outcome = json.loads(header.read_text())["outcome"]
+    assert outcome["stop"]["code"] == "closed" and outcome["steps"] == 0
+
+
+def test_sigterm_ends_replay_like_ctrl_c(tmp_path):
+    import signal
+
+    from .test_bench import write_session
+
+    write_session(tmp_path / "session", [0.3, 0.32])
+    replay = start_command("replay", str(tmp_path / "session"), "--port", str(free_port()))
+    replay.send_signal(signal.SIGTERM)
+    stderr = replay.communicate(timeout=30)[1]
+    assert replay.returncode == 0 and "Traceback" not in stderr, stderr

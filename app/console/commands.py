@@ -14,6 +14,7 @@ from typing import Any, Protocol
 from ..actions import PixelAction
 from ..engine import EngineSnapshot
 from ..policies import HUMAN
+from .control import BadMessage
 
 Handler = Callable[[Any], None]
 
@@ -44,6 +45,11 @@ class PageCommands(Protocol):
     def pair_next(self, event: Any, order: str) -> None: ...
 
     def edit_setting(self, name: str, event: Any) -> None: ...
+
+    def bad_input(self, client: Any, error: BadMessage) -> None:
+        """A message no page of ours sends (a number of the wrong type): logged, the page told.
+        Called on viser's event loop: it must not wait on the console's locks."""
+        ...
 
     def click(self, event: Any) -> None:
         """A click on the live image (the human baseline's operation point or direction)."""

@@ -221,6 +221,10 @@ class Console:
         plan = self.ops.plan_for_execute()
         self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket), event.client)
 
+    def bad_input(self, client: Any, error: BadMessage) -> None:
+        log.warning("bad message from client %s: %s", client.client_id, error)
+        self.notify(client, "Bad input", str(error), "red")  # the status line follows at the next refresh
+
     def click(self, event: Any) -> None:
         self.clicks.on_click(event)
 

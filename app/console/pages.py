@@ -5,6 +5,7 @@ connect, wiring their widgets to the console's `PageCommands`, and showing each 
 from __future__ import annotations
 
 import html
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -18,10 +19,13 @@ import viser
 from ..policies import HUMAN, available_policies
 from . import status
 from .commands import ConsoleSnapshot, Handler, PageCommands
+from .control import check_before_cast
 from .panel import SETTINGS, ClientPanel, PanelView
 from .picture import Marks, Picture
-from .settings import TrialSettings
+from .settings import NUMBERS, TrialSettings, check_sent
 from .view import ImageLayout, fit, keep_flat
+
+log = logging.getLogger("mword.console")
 
 STEPS_HEADER = "| step | actor | rC | note |\n|---|---|---|---|"
 PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(
@@ -97,6 +101,12 @@ class Pages:
         button.on_click(guard(lambda e: do.pair_next(e, str(order.value))))
         for name in SETTINGS:
             panel.inputs[name].on_update(guard(*self._setting_handlers(panel, name)))
+        check_before_cast(
+            client,
+            {name: panel.inputs[name] for name in NUMBERS},
+            check_sent,
+            lambda name, error: do.bad_input(client, error),
+        )
         for box in panel.layers.values():
             box.on_update(lambda _: None)  # read per frame: the page's own view
         panel.reset_view.on_click(lambda event: fit(client, self.layout))

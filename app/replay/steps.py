@@ -20,9 +20,11 @@ from perception.errors import USER_ERRORS, ConfigError
 from perception.overlay import BLACK, WHITE, actor_colour, draw_action
 from robot.image_files import read_image
 
-from ..session import Session, StepRecord
+from ..records import StepRecord
+from ..session import Session
 
 LAYERS = OverlayLayers(action=False)
+PLACEHOLDER_SIDE = 1280
 
 
 @dataclass(frozen=True)
@@ -39,12 +41,17 @@ def session_config(session: Session) -> MwordConfig:
 
 
 def image_size(session: Session) -> tuple[int, int]:
+    """The session camera's image size (720² for a session that recorded none); its intrinsics were
+    range-checked when the session was read (app.session.read_header)."""
     camera = session.header.camera
     return (720, 720) if camera is None else (camera.intrinsics.width, camera.intrinsics.height)
 
 
 def placeholder(size: tuple[int, int], reason: str) -> np.ndarray:
-    width, height = size
+    """A grey image with the reason, in the frame's aspect but never more than PLACEHOLDER_SIDE
+    pixels a side: a session of missing frames costs little memory whatever its camera."""
+    scale = min(1.0, PLACEHOLDER_SIDE / max(size))
+    width, height = max(1, round(size[0] * scale)), max(1, round(size[1] * scale))
     image = np.full((height, width, 3), 60, np.uint8)
     cv2.putText(
         image,
