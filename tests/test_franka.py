@@ -14,19 +14,21 @@ import panda_py
 import pytest
 from panda_py import controllers
 
+import robot.franka
 from app.actions import PixelAction
 from app.engine import StopRule, TrialConfig, TrialEngine
 from app.session import load_session
 from perception.errors import ConfigError
+from robot.calibration import HandEyeResult, save_calibration
 from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.franka_frames import F_T_HAND, FLANGE_F_T_EE, FRANKA_HAND_F_T_EE
 from robot.geometry import invert_pose, make_pose, project_points
 from robot.protocols import DeviceUnavailable, Push, RobotFault, TargetRefused
-from robot.rig import Rig
+from robot.rig import Rig, RigRequest, open_rig
 from robot.workspace import MAX_PRESS_DEPTH
 
-from .fakes import FakeContext, FakePanda
+from .fakes import INTRINSICS, TRUE_TOOL_T_CAM, FakeContext, FakePanda
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = FrankaConfig(hostname="franka.lab")
@@ -564,3 +566,23 @@ def test_an_old_config_with_finger_length_is_one_line_naming_the_new_keys(tmp_pa
 def test_a_desk_frame_that_is_not_a_rigid_transform_is_refused(values, message):
     with pytest.raises(ConfigError, match=f"F_T_EE {message}"):
         FrankaConfig(F_T_EE=values)
+
+
+def test_a_mismatched_desk_frame_stops_the_rig_instead_of_falling_back_to_the_sim(monkeypatch, tmp_path):
+    """The fallback to the simulated world is for absent hardware; a robot whose end effector is
+    not the config's is present and wrong, and must stop the start with its one line."""
+    calibration = save_calibration(
+        tmp_path / "calibration.json", INTRINSICS, HandEyeResult(TRUE_TOOL_T_CAM, "park", 12, 0.3, 0.05, 30.0)
+    )
+    made = {}
+    monkeypatch.setattr(
+        robot.franka,
+        "connect_panda",
+        lambda host, timeout_s, progress: made.setdefault("panda", FakePanda(host, F_T_EE=FLANGE_F_T_EE)),
+    )
+    notices = []
+    with pytest.raises(ConfigError, match="the robot's end-effector frame F_T_EE"):
+        open_rig(
+            RigRequest("franka", "realsense", "franka.lab", calibration=str(calibration)), notices.append
+        )
+    assert notices == [] and not made["panda"].commands
