@@ -15,9 +15,11 @@ panda-py's semantics this relies on (src/panda.cpp, 1.x):
 - `move_to_pose` / `move_to_joint_position` return False on failure — after a libfranka error
   (then `raise_error()` raises it) or when the arm settled outside the success threshold (no error).
 - libfranka's `Robot.stop()` preempts a running control loop; the loop's error is then pending.
-The e-stop sets a flag the control loop reads every tick and calls `Robot.stop()`; a motion the
-e-stop ended is reported as stopped (with where the finger is), never as a fault, and its pending
-error is consumed so it cannot fail the next push.
+  It can also raise (a lost command) and stop nothing.
+The e-stop sets a flag the control loop reads every tick (so the drag ends at the next tick even
+when `Robot.stop()` fails) and calls `Robot.stop()`; a motion the e-stop ended — the approach, the
+drag or the return home — is reported as stopped (with where the finger is), never as a fault,
+and its pending error is consumed so it cannot fail the next push.
 
 Frames (`robot.franka_frames`, the one place that converts): positions are the finger-ball centre
 in the base frame, `flange_to_ball` along the flange's z; what libfranka reports and commands is
