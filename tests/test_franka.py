@@ -20,13 +20,14 @@ from app.engine import EngineBusy, StopRule, TrialConfig, TrialEngine
 from app.records import StopCode
 from app.session import load_session
 from perception.errors import ConfigError
+from robot.backends import open_rig
 from robot.calibration import HandEyeResult, save_calibration
 from robot.folder_camera import FolderCamera
 from robot.franka import FrankaConfig, FrankaRobot
 from robot.franka_frames import F_T_HAND, FLANGE_F_T_EE, FRANKA_HAND_F_T_EE
 from robot.geometry import invert_pose, make_pose, project_points
 from robot.protocols import DeviceUnavailable, Push, RobotFault, TargetRefused
-from robot.rig import Rig, RigRequest, open_rig
+from robot.rig import Rig, RigRequest
 from robot.workspace import MAX_PRESS_DEPTH
 
 from .fakes import INTRINSICS, TRUE_TOOL_T_CAM, FakeContext, FakePanda
