@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.errors import MwordError
-from robot.geometry import TableGeometry, pixels_to_plane
+from robot.geometry import TableGeometry, pixels_to_plane, project_points
 from robot.protocols import Frame, Push
 from robot.workspace import longest_allowed_push
 
@@ -83,6 +83,23 @@ def to_world(action: PixelAction, frame: Frame, table: TableGeometry) -> Push:
     if not np.isfinite(distance) or distance < 1e-6:
         raise ActionError("the two pixels land on the same point of the table: give a direction")
     return Push.of((float(start[0]), float(start[1]), table.finger_center_z), delta / distance, distance)
+
+
+def stretch_pixels(distance_m: float, frame: Frame, table: TableGeometry) -> float:
+    """How many pixels `distance_m` on the cloth spans in `frame` at the image centre (the mean of
+    its extent along the table's x and y), so a stretch stated in metres asks every rig for the
+    same physical push."""
+    intrinsics = frame.intrinsics
+    centre = np.array([[(intrinsics.width - 1) / 2, (intrinsics.height - 1) / 2]])
+    (point,) = pixels_to_plane(intrinsics, frame.base_T_cam, centre, table.cloth_top_z)
+    ends = np.array([point, point + [distance_m, 0.0, 0.0], point + [0.0, distance_m, 0.0]])
+    origin, along_x, along_y = project_points(intrinsics, frame.base_T_cam, ends)
+    spans = (float(np.linalg.norm(along_x - origin)), float(np.linalg.norm(along_y - origin)))
+    if not all(np.isfinite(spans)) or min(spans) < 1.0:
+        raise ActionError(
+            f"a {distance_m * 100:.1f} cm stretch spans under a pixel in this camera: check the calibration"
+        )
+    return (spans[0] + spans[1]) / 2
 
 
 def executable_push(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -12,22 +13,33 @@ from pathlib import Path
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
 from perception.errors import USER_ERRORS, ConfigError
-from perception.gabor import GaborConfig
 from perception.segmentation import parse_hsv
 from robot.image_files import read_image, write_image
 from robot.tasks import TASKS
 
 from .evaluation.seeds import DEFAULT_BENCH_SEEDS
+from .profiles import Profile, load_profile
 from .thesis import MAX_STEPS
 
 
+def _profile(args: argparse.Namespace) -> Profile:
+    """--mword-config's profile, or the defaults (named "default")."""
+    return Profile("default", MwordConfig()) if args.mword_config is None else load_profile(args.mword_config)
+
+
 def _mword_config(args: argparse.Namespace) -> MwordConfig:
+    """analyze's settings: the profile, then the flags given on top of it."""
     if (args.hsv_lo is None) != (args.hsv_hi is None):
         raise PerceptionError("give both --hsv-lo and --hsv-hi, or neither for automatic segmentation")
-    hsv = None if args.hsv_lo is None else HsvBounds(parse_hsv(args.hsv_lo), parse_hsv(args.hsv_hi))
-    return MwordConfig(
-        hsv=hsv, grid=(args.grid, args.grid), gabor=GaborConfig(orientations=args.orientations)
-    )
+    config = _profile(args).mword
+    if args.hsv_lo is not None:
+        config = dataclasses.replace(config, hsv=HsvBounds(parse_hsv(args.hsv_lo), parse_hsv(args.hsv_hi)))
+    if args.grid is not None:
+        config = dataclasses.replace(config, grid=(args.grid, args.grid))
+    if args.orientations is not None:
+        gabor = dataclasses.replace(config.gabor, orientations=args.orientations)
+        config = dataclasses.replace(config, gabor=gabor)
+    return config
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -45,6 +57,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_trial(args: argparse.Namespace) -> int:
     from .evaluation.trials import TrialSpec, run_trial
 
+    profile = _profile(args)
     spec = TrialSpec(
         args.policy,
         args.task,
@@ -52,6 +65,8 @@ def cmd_trial(args: argparse.Namespace) -> int:
         args.max_steps,
         Path(args.out) if args.out else None,
         Path(args.sessions),
+        profile.mword,
+        profile.name,
     )
     summary = run_trial(
         spec,
@@ -93,14 +108,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from .console import Console, access_token
     from .console.gate import check_port_free
-    from .engine import TrialEngine
+    from .engine import TrialConfig, TrialEngine
 
     token = access_token(args.host, args.allow_remote)
+    profile = _profile(args)  # a bad profile is one line before anything starts
     check_port_free(args.host, args.port)  # before building the world, not after
     _stop_on_sigterm()
     request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
     rig, live = with_live_camera(open_rig(request, lambda line: print(line, file=sys.stderr)))
-    engine = TrialEngine(rig, sessions_root=Path(args.sessions))
+    engine = TrialEngine(rig, TrialConfig(mword=profile.mword, profile=profile.name), Path(args.sessions))
     try:
         if rig.tasks is not None:
             rig.tasks.load(args.task, args.seed)
@@ -139,6 +155,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         args.max_steps,
         args.baseline,
         Path(args.sessions),
+        _profile(args),
     )
     workers = default_workers(args.workers)
     # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
@@ -242,6 +259,14 @@ def _add_host_arguments(p: argparse.ArgumentParser, port: int) -> None:
     )
 
 
+def _profile_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mword-config",
+        metavar="FILE",
+        help="perception profile: a (partial) MwordConfig as JSON, e.g. static/profiles/d435-1280x720.json",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mword", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -253,8 +278,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--hsv-lo", metavar="H,S,V", help="lower HSV bound (OpenCV ranges: H 0-179)")
     p.add_argument("--hsv-hi", metavar="H,S,V", help="upper HSV bound")
-    p.add_argument("--grid", type=int, default=12, metavar="N", help="N×N blocks (default 12)")
-    p.add_argument("--orientations", type=int, default=8, metavar="N", help="Gabor orientations (default 8)")
+    p.add_argument("--grid", type=int, metavar="N", help="N×N blocks (default: the profile's, 12×12)")
+    p.add_argument(
+        "--orientations", type=int, metavar="N", help="Gabor orientations (default: the profile's, 8)"
+    )
+    _profile_option(p)
     p.set_defaults(handler=cmd_analyze)
 
     from .policies import available_policies
@@ -267,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=MAX_STEPS, help=f"step budget (default {MAX_STEPS})")
     p.add_argument("--out", metavar="DIR", help="session folder (default sessions/<id>/)")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help=argparse.SUPPRESS)
+    _profile_option(p)
     p.set_defaults(handler=cmd_trial)
 
     p = commands.add_parser("serve", help="start the browser console (simulated world when no hardware)")
@@ -287,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="easy", choices=list(TASKS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
+    _profile_option(p)
     p.set_defaults(handler=cmd_serve)
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
@@ -320,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")
+    _profile_option(p)
     p.set_defaults(handler=cmd_bench)
 
     p = commands.add_parser(

@@ -12,6 +12,7 @@ How a trial ended is a `StopCode` with a sentence for people (`app.records.Stop`
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -22,10 +23,11 @@ import msgspec
 
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
-from robot.protocols import Camera, Push, PushReport, RobotFault, TargetRefused
+from robot.geometry import TableGeometry
+from robot.protocols import Camera, Frame, Push, PushReport, RobotFault, TargetRefused
 from robot.rig import Rig
 
-from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push
+from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push, stretch_pixels
 from .policies import Observation, Policy
 from .records import (
     FORMAT_VERSION,
@@ -78,14 +80,27 @@ class TrialConfig:
     mword: MwordConfig = MwordConfig()
     stop: StopRule = StopRule()
     min_push_fraction: float = MIN_PUSH_FRACTION  # shortest a refused push may be shortened to
+    profile: str | None = None  # the perception profile `mword` was loaded from (app.profiles)
 
     @property
     def stretch_px(self) -> float:
-        """The fixed stretch distance the human's clicks share with mWORD."""
+        """The fixed stretch distance the human's clicks share with every policy."""
         return self.mword.stretch.fixed_px
 
+    def for_frame(self, frame: Frame, table: TableGeometry) -> TrialConfig:
+        """This config with a stretch in metres turned into this camera's pixels (the trial's
+        frames are all taken from the observation pose, so one conversion holds for the trial)."""
+        stretch = self.mword.stretch
+        if stretch.fixed_m is None:
+            return self
+        pixels = round(stretch_pixels(stretch.fixed_m, frame, table), 2)
+        mword = dataclasses.replace(self.mword, stretch=dataclasses.replace(stretch, fixed_px=pixels))
+        return dataclasses.replace(self, mword=mword)
+
     def to_record(self) -> TrialConfigRecord:
-        return TrialConfigRecord(self.mword.to_dict(), self.stop.to_record(), self.min_push_fraction)
+        return TrialConfigRecord(
+            self.mword.to_dict(), self.stop.to_record(), self.min_push_fraction, self.profile
+        )
 
 
 @dataclass
@@ -321,6 +336,7 @@ class TrialEngine:
                 raise ActionError(
                     "capture the flat reference first: flatten the cloth by hand, then 'Capture flat'"
                 )
+            config = config.for_frame(self.rig.camera.read(), self.rig.table)
             folder = Path(out) if out is not None else self.sessions_root / new_session_id(policy)
             intrinsics = self.rig.camera.intrinsics
             header = SessionHeader(

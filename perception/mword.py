@@ -28,16 +28,24 @@ OperationRule = Literal["neighbour", "centre-fallback", "none"]
 MAX_GRID = 64  # blocks per side; more would leave blocks of a few pixels on any camera here
 
 
+DEFAULT_STRETCH_M = 0.09  # on the cloth: the thesis's 90 px on our 720² sim frame is 8.7 cm
+
+
 @dataclass(frozen=True)
 class StretchConfig:
-    """How far to stretch, in image pixels.
+    """How far to stretch.
 
-    "fixed" is the thesis's experimental choice (one distance for mWORD and the human);
-    "magnitude" grows linearly from `min_px` to `max_px` as the centre block's magnitude goes
-    from 0 to `full_scale_magnitude`.
+    "fixed" is the thesis's experimental choice (one distance for mWORD and the human). `fixed_m`
+    states it on the cloth, in metres, so every rig pushes the same physical distance: the trial
+    converts it to `fixed_px` through the rig's own camera geometry before anything is analysed
+    (`app.engine.TrialConfig.for_frame`). `fixed_m` None keeps `fixed_px` as given — the thesis's
+    literal pixels, and what perception alone (no geometry) always uses. "magnitude" grows
+    linearly from `min_px` to `max_px` as the centre block's magnitude goes from 0 to
+    `full_scale_magnitude`.
     """
 
     mode: Literal["fixed", "magnitude"] = "fixed"
+    fixed_m: float | None = DEFAULT_STRETCH_M
     fixed_px: float = 90.0
     min_px: float = 40.0
     max_px: float = 160.0
@@ -46,6 +54,10 @@ class StretchConfig:
     def __post_init__(self) -> None:
         if self.mode not in ("fixed", "magnitude"):
             raise PerceptionError(f"stretch mode must be 'fixed' or 'magnitude', got {self.mode!r}")
+        if self.fixed_m is not None and not 0.005 <= self.fixed_m <= 0.5:
+            raise PerceptionError(
+                f"stretch fixed_m must be 0.005 to 0.5 m (or null for pixels), got {self.fixed_m}"
+            )
         if self.fixed_px <= 0 or not (0 < self.min_px <= self.max_px) or self.full_scale_magnitude <= 0:
             raise PerceptionError(
                 "stretch distances must be positive with min_px <= max_px, got "

@@ -35,7 +35,7 @@ def released(console):
     wait_for(lambda: not console.engine.busy, timeout=30, what="the console idle")
     console.state.settings.actor = "human"
     console.state.settings.max_steps = 2
-    console.state.settings.stretch_px = 90.0
+    console.state.settings.stretch_cm = 9.0
 
 
 def open_page(browser, console, width=1280, height=800):
@@ -212,7 +212,7 @@ def test_an_observer_cannot_change_settings_or_move_the_robot_and_sees_why(brows
 def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(browser, console):
     controller, client = open_page(browser, console)
     take_control(controller, console, client)
-    console.state.settings.stretch_px = 250.0  # a long drag: the e-stop lands while it runs
+    console.state.settings.stretch_cm = 24.0  # a long drag: the e-stop lands while it runs
     start_trial(controller, console)
     observer, _ = open_page(browser, console)
     result = console.engine.last.result

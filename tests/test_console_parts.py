@@ -75,8 +75,8 @@ def test_the_banner_says_who_has_control_and_the_estop_comes_first():
     [
         ("seed", -1),
         ("seed", 1.5),
-        ("stretch_px", float("nan")),
-        ("stretch_px", 1e6),
+        ("stretch_cm", float("nan")),
+        ("stretch_cm", 1e6),
         ("max_steps", True),
         ("task", 5),
         ("task", "medium"),

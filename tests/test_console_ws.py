@@ -116,13 +116,13 @@ def test_an_observers_settings_edit_is_refused_and_reverted(console, monkeypatch
     holder, holder_page = connect(console)
     take_control(console, holder, holder_page)
     observer, page = connect(console)
-    observer.set_value(page.panel.inputs["stretch_px"], 200.0)
+    observer.set_value(page.panel.inputs["stretch_cm"], 20.0)
     observer.set_value(page.panel.inputs["task"], "hard")
     wait_for(  # both edits handled (and refused): an accepted one would not be counted
         lambda: refusals.count(page.client.client_id) == 2, what="both edits refused"
     )
-    assert console.state.settings.stretch_px == 90.0 and console.state.settings.task == "easy"
-    assert page.panel.inputs["stretch_px"].value == 90.0 and page.panel.inputs["task"].value == "easy"
+    assert console.state.settings.stretch_cm == 9.0 and console.state.settings.task == "easy"
+    assert page.panel.inputs["stretch_cm"].value == 9.0 and page.panel.inputs["task"].value == "easy"
     assert "observing" not in console.messages.get(
         holder_page.client.client_id, ""
     )  # not the holder's message
@@ -226,13 +226,13 @@ def test_a_number_setting_of_the_wrong_type_is_refused_before_viser_casts_it(con
         ("seed", 1.9, "seed must be a whole number, not 1.9"),
         ("seed", "1", "seed must be a whole number, not '1'"),
         ("max_steps", True, "max_steps must be a whole number, not True"),
-        ("stretch_px", "120", "stretch_px must be a number, not '120'"),
+        ("stretch_cm", "12", "stretch_cm must be a number, not '12'"),
     ]:
         console.messages[cid] = ""
         client.set_value(page.panel.inputs[name], value)
         wait_for(lambda refusal=refusal: refusal in console.messages.get(cid, ""), what=refusal)
     assert (console.state.settings.seed, console.state.settings.max_steps) == (0, 20)
-    assert console.state.settings.stretch_px == 90.0
+    assert console.state.settings.stretch_cm == 9.0
     assert page.panel.inputs["seed"].value == 0 and page.panel.inputs["max_steps"].value == 20
     client.set_value(page.panel.inputs["seed"], 3)  # a whole number still goes through
     wait_for(lambda: console.state.settings.seed == 3, what="the seed edit")

@@ -72,7 +72,7 @@ def test_a_baseline_pushes_exactly_as_far_as_mword_stretches(name, stretch_px, t
     frames = tmp_path / "camera"
     frames.mkdir()
     shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
-    mword = MwordConfig(stretch=StretchConfig(fixed_px=stretch_px))
+    mword = MwordConfig(stretch=StretchConfig(fixed_m=None, fixed_px=stretch_px))  # pixels as given
     with open_recorded_rig(str(frames)) as rig:
         engine = TrialEngine(rig, TrialConfig(mword=mword), sessions_root=tmp_path / "sessions")
         engine.capture_reference()

@@ -17,6 +17,7 @@ from typing import Any
 
 import viser
 
+from perception.mword import DEFAULT_STRETCH_M
 from robot.live import LiveCamera
 from robot.protocols import DeviceUnavailable
 
@@ -59,7 +60,7 @@ class Console:
                 actor,
                 task,
                 seed,
-                config.stretch_px,
+                round((config.mword.stretch.fixed_m or DEFAULT_STRETCH_M) * 100, 2),
                 config.stop.max_steps,
                 config.stop.target_relative_coverage,
             )

@@ -18,7 +18,7 @@ from robot.tasks import TASKS
 
 from .settings import TrialSettings
 
-SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
+SETTINGS = ("actor", "task", "seed", "stretch_cm", "max_steps", "target_rc")
 LAYERS = (
     ("heatmap", "Heatmap"),
     ("arrows", "Per-block arrows"),
@@ -91,13 +91,13 @@ class ClientPanel:
                 "actor": gui.add_dropdown("Actor", actors, initial_value=settings.actor),
                 "task": gui.add_dropdown("Task", TASKS, initial_value=settings.task, visible=sim),
                 "seed": gui.add_number("Seed", settings.seed, min=0, step=1, visible=sim),
-                "stretch_px": gui.add_number(
-                    "Stretch (px)",
-                    settings.stretch_px,
-                    min=10.0,
-                    max=400.0,
-                    step=5.0,
-                    hint="Fixed push distance shared by the human and mWORD",
+                "stretch_cm": gui.add_number(
+                    "Stretch (cm)",
+                    settings.stretch_cm,
+                    min=0.5,
+                    max=50.0,
+                    step=0.5,
+                    hint="Fixed push distance on the cloth, shared by the human and every policy",
                 ),
                 "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
                 "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),

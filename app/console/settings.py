@@ -22,7 +22,7 @@ class TrialSettings:
     actor: str
     task: str
     seed: int
-    stretch_px: float
+    stretch_cm: float  # the push distance on the cloth, shared by the human and every policy
     max_steps: int
     target_rc: float
 
@@ -36,7 +36,7 @@ class TrialSettings:
 
 LIMITS = {
     "seed": (0, 2**31 - 1),
-    "stretch_px": (10.0, 400.0),
+    "stretch_cm": (0.5, 50.0),
     "max_steps": (1, 10_000),
     "target_rc": (0.5, 1.0),
 }

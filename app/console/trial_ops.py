@@ -73,11 +73,12 @@ class TrialOps:
         return self._policy[1]
 
     def trial_config(self) -> TrialConfig:
-        """The panel's stretch and stop rule, read at trial start so a trial keeps one."""
-        s, mword = self.state.settings, self.engine.config.mword
-        stretch = dataclasses.replace(mword.stretch, fixed_px=s.stretch_px)
+        """The panel's stretch (in metres on the cloth: the engine turns it into this camera's
+        pixels) and stop rule, read at trial start so a trial keeps one."""
+        s, mword = self.state.settings, self.engine.default_config.mword
+        stretch = dataclasses.replace(mword.stretch, fixed_m=s.stretch_cm / 100)
         return dataclasses.replace(
-            self.engine.config,
+            self.engine.default_config,
             mword=dataclasses.replace(mword, stretch=stretch),
             stop=StopRule(s.target_rc, s.max_steps),
         )

@@ -16,11 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
+from perception import MwordConfig
 from perception.errors import ConfigError
 from robot.tasks import TASKS
 
 from ..engine import StopRule
 from ..policies import HUMAN
+from ..profiles import Profile
 from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
 from ..thesis import MAX_STEPS
 from .lock import OutLock
@@ -81,6 +83,7 @@ class BenchPlan:
     max_steps: int = MAX_STEPS
     baseline: str = "random"
     human_root: Path | None = None
+    profile: Profile = Profile("default", MwordConfig())  # perception settings for every trial
 
     @classmethod
     def parse(
@@ -92,6 +95,7 @@ class BenchPlan:
         max_steps: int,
         baseline: str,
         human_root: Path | None,
+        profile: Profile = Profile("default", MwordConfig()),
     ) -> BenchPlan:
         from ..policies import available_policies
 
@@ -104,6 +108,7 @@ class BenchPlan:
             max_steps,
             baseline,
             human_root,
+            profile,
         )
 
     def __post_init__(self) -> None:
@@ -118,7 +123,15 @@ class BenchPlan:
 
     def specs(self) -> list[TrialSpec]:
         return [
-            TrialSpec(p, t, s, self.max_steps, self.out / "sessions" / f"{p}-{t}-seed{s}")
+            TrialSpec(
+                p,
+                t,
+                s,
+                self.max_steps,
+                self.out / "sessions" / f"{p}-{t}-seed{s}",
+                mword=self.profile.mword,
+                profile=self.profile.name,
+            )
             for p in self.policies
             for t in self.tasks
             for s in self.seeds
@@ -151,11 +164,13 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
                 header.task,
                 header.seed,
                 spec.max_steps if budget is None else budget,
+                header.config.profile or "default",
             )
-            if recorded != (spec.policy, spec.task, spec.seed, spec.max_steps):
+            wanted = (spec.policy, spec.task, spec.seed, spec.max_steps, spec.profile)
+            if recorded != wanted:
                 raise ConfigError(
-                    f"{folder} holds a trial with policy, task, seed, max steps {recorded}, not this "
-                    f"bench's {(spec.policy, spec.task, spec.seed, spec.max_steps)}; use another --out"
+                    f"{folder} holds a trial with policy, task, seed, max steps, profile {recorded}, not "
+                    f"this bench's {wanted}; use another --out"
                 )
             if is_complete(session):
                 done.append(session_result(session, "bench", spec.max_steps))

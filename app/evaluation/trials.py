@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from perception import MwordConfig
 from perception.errors import ConfigError
 from robot.tasks import TASKS
 
@@ -29,6 +30,8 @@ class TrialSpec:
     max_steps: int = MAX_STEPS
     out: Path | None = None  # the session folder; None: a new one under sessions_root
     sessions_root: Path = Path("sessions")
+    mword: MwordConfig = MwordConfig()  # the perception profile's settings
+    profile: str = "default"  # its name, recorded in the session
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -45,14 +48,16 @@ def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = No
     from robot.sim.rig import open_sim_rig
 
     from ..engine import StopRule, TrialConfig, TrialEngine
-    from ..policies import PolicyContext, make_policy
+    from ..policies import PolicyContext, policy_factory
 
-    config = TrialConfig(stop=StopRule(max_steps=spec.max_steps))
+    config = TrialConfig(spec.mword, StopRule(max_steps=spec.max_steps), profile=spec.profile)
+    factory = policy_factory(spec.policy)  # an unknown name is refused before any session exists
     with open_sim_rig() as rig:
         engine = TrialEngine(rig, config, spec.sessions_root)
         try:
-            policy = make_policy(spec.policy, PolicyContext(config.mword, spec.seed, rig))
-            engine.start_trial(policy.name, spec.task, spec.seed, spec.out)
+            engine.start_trial(factory.name, spec.task, spec.seed, spec.out)
+            # built on the trial's own settings: a stretch in metres is in this camera's pixels now
+            policy = factory(PolicyContext(engine.config.mword, spec.seed, rig))
             engine.run_policy(policy, on_step=on_step)
             return engine.summary()
         finally:

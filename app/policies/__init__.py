@@ -22,12 +22,17 @@ def available_policies() -> dict[str, PolicyFactory]:
     return dict(sorted(found.items()))
 
 
-def make_policy(name: str, context: PolicyContext) -> Policy:
-    """The named policy for one trial (ConfigError for an unknown name or a rig it cannot act on)."""
+def policy_factory(name: str) -> PolicyFactory:
+    """The named policy's factory (ConfigError for an unknown name)."""
     policies = available_policies()
     if name not in policies:
         raise ConfigError(f"unknown policy {name!r}: choose one of {', '.join(policies)}")
-    return policies[name](context)
+    return policies[name]
+
+
+def make_policy(name: str, context: PolicyContext) -> Policy:
+    """The named policy for one trial (ConfigError for an unknown name or a rig it cannot act on)."""
+    return policy_factory(name)(context)
 
 
 __all__ = ["HUMAN", "Observation", "Policy", "PolicyContext", "available_policies", "make_policy"]
