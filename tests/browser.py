@@ -74,14 +74,15 @@ class RawClient:
     def press_uuid(self, uuid: str) -> None:
         self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": True}})
 
-    def messages(self) -> Iterator[dict]:
-        """The server's messages as they arrive. viser's wire frame: [8 bytes] msgpack size,
-        [8 bytes] compressed size, zstd-compressed msgpack {"messages": [...]}, then binary buffers."""
+    def messages(self, timeout: float = 60) -> Iterator[dict]:
+        """The server's messages as they arrive (TimeoutError after `timeout` s of silence). viser's
+        wire frame: [8 bytes] msgpack size, [8 bytes] compressed size, zstd-compressed msgpack
+        {"messages": [...]}, then binary buffers."""
         import msgspec
         import zstandard
 
         while True:
-            frame = self.socket.recv(timeout=60)
+            frame = self.socket.recv(timeout=timeout)
             compressed = int.from_bytes(frame[8:16], "little")
             inner = zstandard.ZstdDecompressor().decompress(
                 frame[16 : 16 + compressed], max_output_size=int.from_bytes(frame[:8], "little")

@@ -287,6 +287,21 @@ def start_command(*argv: str):
     raise AssertionError(f"mword {argv[0]} ended before serving: {process.wait()}")
 
 
+def wait_until_pressed(client, button: str, enabled: str, tries: int = 10) -> None:
+    """Press `button` until the `enabled` button is enabled: a page's buttons reach the client
+    before its callbacks are attached, so an early press may go unheard."""
+    for _ in range(tries):
+        client.press_uuid(button)
+        try:
+            for message in client.messages(timeout=5):
+                if message["type"] == "GuiUpdateMessage" and message["uuid"] == enabled:
+                    if message["updates"].get("disabled") is False:
+                        return
+        except TimeoutError:
+            continue
+    raise AssertionError(f"pressing {button} never enabled {enabled}")
+
+
 def test_sigterm_ends_serve_like_ctrl_c_and_the_open_trial_gets_its_outcome(tmp_path):
     import json
     import signal
@@ -299,11 +314,7 @@ def test_sigterm_ends_serve_like_ctrl_c_and_the_open_trial_gets_its_outcome(tmp_
         client = RawClient(port)
         take, start = "Take control", "Start trial (reset / crumple)"
         uuids = client.buttons(take, start)
-        client.press_uuid(uuids[take])
-        for message in client.messages():  # Start is enabled once control is ours
-            if message["type"] == "GuiUpdateMessage" and message["uuid"] == uuids[start]:
-                if message["updates"].get("disabled") is False:
-                    break
+        wait_until_pressed(client, uuids[take], enabled=uuids[start])
         client.press_uuid(uuids[start])
         deadline = time.monotonic() + 60
         while not [p for p in tmp_path.glob("*/steps.jsonl") if p.read_text().endswith("\n")]:
