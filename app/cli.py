@@ -88,9 +88,11 @@ def _stop_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, _interrupt)
 
 
-def _serve_until_interrupted(*closers: Callable[[], None]) -> int:
-    """Keep a server thread alive until Ctrl-C (or SIGTERM), then close everything in order."""
+def _serve_until_interrupted(announce: Callable[[], None], *closers: Callable[[], None]) -> int:
+    """Say where the server is, keep it alive until Ctrl-C (or SIGTERM), then close everything in
+    order. The address is printed inside the wait, so a stop that follows it at once still closes."""
     try:
+        announce()
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
@@ -126,8 +128,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
         engine.close()
         rig.close()
         raise
-    _announce("mword console", args.host, console.server.get_port(), token, f" ({rig.name})")
-    return _serve_until_interrupted(console.stop, engine.close, rig.close)
+    port = console.server.get_port()
+    return _serve_until_interrupted(
+        lambda: _announce("mword console", args.host, port, token, f" ({rig.name})"),
+        console.stop,
+        engine.close,
+        rig.close,
+    )
 
 
 def _announce(what: str, host: str, port: int, token: str | None, detail: str = "") -> None:
@@ -216,8 +223,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
     token = access_token(args.host, args.allow_remote)
     _stop_on_sigterm()
     viewer = ReplayViewer(folders, args.host, args.port, token)
-    _announce("replay", args.host, viewer.server.get_port(), token)
-    return _serve_until_interrupted(viewer.stop)
+    return _serve_until_interrupted(
+        lambda: _announce("replay", args.host, viewer.server.get_port(), token), viewer.stop
+    )
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:

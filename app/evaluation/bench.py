@@ -31,7 +31,7 @@ from .results import TrialResult, is_complete, recorded_stop_rule, session_resul
 from .runners import Outcome, Runner
 from .trials import TrialSpec
 
-SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}
+SESSION_FILES = {HEADER, STEPS, FRAMES, f".{HEADER}.tmp"}  # .tmp: left by format-1 writers
 
 
 MAX_SEEDS = (
