@@ -5,12 +5,18 @@ image filtered with every kernel (cv2.filter2D, quadrature pair, the block cut o
 half a kernel so its borders see real context rather than reflections), responses summed per
 block, then the same outward flip and operation-point rule. Both run here on one core, side by side, on
 the test images; the script prints both medians, the ratio, and whether the decisions (centre
-block, stretch direction, operation point) agree.
+block, stretch direction, operation point) agree. It also times `analyze` on a 1280×720 frame
+(the RealSense colour size). Targets: 720² ≤ 5 ms and ≥ 20× the literal version; 1280×720 ≤ 8 ms.
 
     python bench/perception.py [--repeat 30]
 """
 
 from __future__ import annotations
+
+import os
+
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"  # one core: set before numpy and OpenCV load their thread pools
 
 import argparse
 import statistics
@@ -32,6 +38,9 @@ from perception.synthetic import RIDGE_CASES, RidgePatch, SyntheticCloth, render
 TEST_IMAGES = [
     SyntheticCloth(patches=(RidgePatch(center, angle),), seed=3) for center, angle in RIDGE_CASES
 ] + [SyntheticCloth(patches=(RidgePatch((450, 270), 30, amplitude=0.15), RidgePatch((270, 450), 100)))]
+WIDE_IMAGE = SyntheticCloth(
+    size=(720, 1280), cloth_box=(400, 120, 880, 600), patches=(RidgePatch((730, 270), 30),)
+)
 
 
 def literal_mword(image: np.ndarray, config: MwordConfig) -> dict:
@@ -95,13 +104,16 @@ def literal_mword(image: np.ndarray, config: MwordConfig) -> dict:
     return {"center_block": best, "direction": directions[best], "operation_block": tuple(operation)}
 
 
-def median_ms(function, repeat: int) -> float:
-    times = []
+def median_ms(function, repeat: int) -> tuple[float, float]:
+    """Median (wall, CPU) milliseconds per call. On a machine shared with other work the wall time
+    includes waiting for the core; this thread's CPU time does not, so both are printed."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         function()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
+        wall.append((time.perf_counter() - start) * 1e3)
+        cpu.append((time.thread_time() - start_cpu) * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def main() -> None:
@@ -130,13 +142,22 @@ def main() -> None:
     analyze(images[0], config)  # warm the kernel-spectrum cache
     fast_ms = median_ms(lambda: analyze(images[0], config), args.repeat)
     literal_ms = median_ms(lambda: literal_mword(images[0], config), max(3, args.repeat // 6))
+    wide = render(WIDE_IMAGE)
+    analyze(wide, config)
+    wide_ms = median_ms(lambda: analyze(wide, config), args.repeat)
     print(
-        f"frame 720x720, {config.grid[0]}x{config.grid[1]} blocks, "
-        f"{config.gabor.orientations} orientations, 1 core"
+        f"{config.grid[0]}x{config.grid[1]} blocks, {config.gabor.orientations} orientations, "
+        f"1 core (cv2 threads {cv2.getNumThreads()}); medians, wall / CPU ms"
     )
-    print(f"analyze (fast)   median {fast_ms:8.2f} ms   target <= 10 ms")
-    print(f"literal per-block median {literal_ms:8.2f} ms")
-    print(f"speed-up {literal_ms / fast_ms:6.1f}x   target >= 10x")
+    print(
+        f"720x720   analyze {fast_ms[0]:7.2f} / {fast_ms[1]:7.2f}   "
+        f"literal per-block {literal_ms[0]:8.2f} / {literal_ms[1]:8.2f}"
+    )
+    print(
+        f"          speed-up {literal_ms[0] / fast_ms[0]:6.1f}x wall, {literal_ms[1] / fast_ms[1]:6.1f}x CPU"
+        "   targets: analyze <= 5 ms, speed-up >= 20x"
+    )
+    print(f"1280x720  analyze {wide_ms[0]:7.2f} / {wide_ms[1]:7.2f}   target <= 8 ms")
     print(f"same decisions on {agree}/{len(images)} test images")
 
 
