@@ -141,3 +141,37 @@ def orientation_amplitudes(grey: np.ndarray, config: GaborConfig, scale: float, 
         response = cv2.idft(product, flags=cv2.DFT_COMPLEX_OUTPUT | cv2.DFT_SCALE)
         amplitudes[i] = cv2.magnitude(response[:height, :width, 0], response[:height, :width, 1])
     return amplitudes
+
+
+def separate_block_amplitudes(
+    grey: np.ndarray, config: GaborConfig, scale: float, row_edges: np.ndarray, col_edges: np.ndarray
+) -> np.ndarray:
+    """(rows, cols, n) mean |response| of each block filtered on its own, as Algorithm 2 is written.
+
+    Each block sees only its own pixels: it is padded by reflection (cv2.filter2D's default
+    border) and the padded blocks are laid out as tiles of one mosaic, so one cv2.filter2D per
+    kernel part filters every block at once and a kernel never reaches across a block border.
+    The block sum is taken as a mean (sum / block area), as blocks may differ by a pixel in size.
+    """
+    kernels = complex_kernels(config, scale)
+    half = kernels.shape[1] // 2
+    height, width = grey.shape
+    heights = np.diff(np.append(row_edges, height))
+    widths = np.diff(np.append(col_edges, width))
+    slot_h, slot_w = int(heights.max()) + 2 * half, int(widths.max()) + 2 * half
+    mosaic = np.zeros((len(row_edges) * slot_h, len(col_edges) * slot_w), np.float32)
+    for r, (y0, h) in enumerate(zip(row_edges, heights, strict=True)):
+        for c, (x0, w) in enumerate(zip(col_edges, widths, strict=True)):
+            block = np.ascontiguousarray(grey[y0 : y0 + h, x0 : x0 + w], np.float32)
+            tile = cv2.copyMakeBorder(block, half, half, half, half, cv2.BORDER_REFLECT_101)
+            mosaic[r * slot_h : r * slot_h + h + 2 * half, c * slot_w : c * slot_w + w + 2 * half] = tile
+    strengths = np.empty((len(row_edges), len(col_edges), len(kernels)), np.float64)
+    for i, kernel in enumerate(kernels):
+        even = cv2.filter2D(mosaic, -1, np.ascontiguousarray(kernel.real))
+        odd = cv2.filter2D(mosaic, -1, np.ascontiguousarray(kernel.imag))
+        amplitude = cv2.magnitude(even, odd)
+        for r, h in enumerate(heights):
+            for c, w in enumerate(widths):
+                y, x = r * slot_h + half, c * slot_w + half
+                strengths[r, c, i] = float(amplitude[y : y + h, x : x + w].mean())
+    return strengths

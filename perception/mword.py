@@ -2,14 +2,17 @@
 
 `analyze(image)` → `MwordResult`: cloth mask and coverage, centre of mass, per-block wrinkle
 magnitude and outward stretch direction, the most wrinkled (centre) block, the operation point and
-a stretch distance. Two findings shape it (see DESIGN.md): the cloth outline is a strong edge that
+a stretch distance. Two findings shape it (see docs/ARCHITECTURE.md): the cloth outline is a strong edge that
 would beat every wrinkle, so the background is filled with the cloth's mean grey and responses
 count only inside an eroded mask; and the magnitude is the orientation contrast (max − min over θ
-of the block's summed response) so isotropic texture and flat cloth score ~0.
+of the block's summed response) so isotropic texture and flat cloth score ~0. The thesis's own
+version stays one setting away (`MwordConfig.mode`), and `ranked_proposals` gives the next blocks to
+try when the robot cannot execute the first proposal.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -17,7 +20,7 @@ import cv2
 import numpy as np
 
 from .errors import NoClothError, PerceptionError
-from .gabor import GaborConfig, orientation_amplitudes
+from .gabor import GaborConfig, orientation_amplitudes, separate_block_amplitudes
 from .image import as_bgr
 from .operation_point import choose_operation_block
 from .segmentation import AutoSegmentation, HsvBounds, coverage, segment_cloth
@@ -25,6 +28,7 @@ from .strict import convert
 
 MIN_BLOCK_PX = 8
 OperationRule = Literal["neighbour", "centre-fallback", "none"]
+AnalysisMode = Literal["project", "thesis-literal"]
 MAX_GRID = 64  # blocks per side; more would leave blocks of a few pixels on any camera here
 
 
@@ -67,6 +71,11 @@ class MwordConfig:
     the kernel size, so no kernel that counts overlaps the outline). `operation_tie_fraction`
     of the centre block's magnitude is how close two operation candidates must be to count as
     a tie (broken by outward alignment).
+
+    `mode` "thesis-literal" is the seed's Algorithm 2 as written, so the project's changes can be
+    measured against it: the background left black by the segmentation (no fill, no eroded mask),
+    each block filtered on its own, and magnitude m = max_i L(i) instead of the orientation
+    contrast. Everything else (kernels, analysis resolution, operation-point rule, stretch) is shared.
     """
 
     hsv: HsvBounds | None = None
@@ -77,8 +86,11 @@ class MwordConfig:
     edge_margin_px: float | None = None
     min_cloth_fraction: float = 0.5
     operation_tie_fraction: float = 0.02
+    mode: AnalysisMode = "project"
 
     def __post_init__(self) -> None:
+        if self.mode not in ("project", "thesis-literal"):
+            raise PerceptionError(f"mWORD mode must be 'project' or 'thesis-literal', got {self.mode!r}")
         rows, cols = self.grid
         if not (3 <= rows <= MAX_GRID and 3 <= cols <= MAX_GRID):
             raise PerceptionError(
@@ -187,13 +199,16 @@ def block_directions(
     centers_u: np.ndarray,
     centers_v: np.ndarray,
     com: tuple[float, float],
+    contrast: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-block magnitude and outward unit direction from (rows, cols, n) summed responses.
 
-    The argmax θ is the normal to the wrinkles, so d = (cos θ, sin θ); it is flipped when
-    a·d < 0 with a = block centre − CoM (Algorithm 2). Blocks with zero magnitude get d = 0.
+    The magnitude is the orientation contrast max − min over θ (`contrast`), or Algorithm 2's
+    m = max_i L(i). The argmax θ is the normal to the wrinkles, so d = (cos θ, sin θ); it is
+    flipped when a·d < 0 with a = block centre − CoM (Algorithm 2). Blocks with zero magnitude
+    get d = 0.
     """
-    magnitude = strengths.max(axis=-1) - strengths.min(axis=-1)
+    magnitude = strengths.max(axis=-1) - (strengths.min(axis=-1) if contrast else 0.0)
     theta = thetas[np.argmax(strengths, axis=-1)]
     direction = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
     outward = np.stack([centers_u - com[0], centers_v - com[1]], axis=-1)
@@ -201,6 +216,95 @@ def block_directions(
     direction *= flip[..., None]
     direction[magnitude <= 0] = 0.0
     return magnitude, direction
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """One block taken as the centre block: its operation block and point, and its stretch."""
+
+    center_block: tuple[int, int]
+    operation_block: tuple[int, int]
+    operation_rule: OperationRule
+    operation_point: tuple[float, float]
+    stretch_direction: tuple[float, float]
+
+
+def propose_from(result: MwordResult, center_block: tuple[int, int], config: MwordConfig) -> Proposal:
+    """The operation-point rule (`choose_operation_block`) around `center_block`, with that
+    block's outward direction: what mWORD proposes when `center_block` is the one to start with."""
+    block_h, block_w = result.block_size
+    center_u, center_v = result.block_center(*center_block)
+    chosen = choose_operation_block(
+        result.magnitude,
+        center_block,
+        (center_u - result.com[0], center_v - result.com[1]),
+        (block_h, block_w),
+        result.cloth_fraction,
+        config.min_cloth_fraction,
+        config.operation_tie_fraction * float(result.magnitude[center_block]),
+    )
+    operation_block = chosen if chosen is not None else center_block
+    dx, dy = result.direction[center_block]
+    return Proposal(
+        center_block,
+        operation_block,
+        "neighbour" if chosen is not None else "centre-fallback",
+        result.block_center(*operation_block),
+        (float(dx), float(dy)),
+    )
+
+
+def ranked_proposals(result: MwordResult, config: MwordConfig) -> Iterator[Proposal]:
+    """mWORD's proposal for every block with a wrinkle, most wrinkled first (ties in row-major
+    order, as `analyze` breaks them): the first is `analyze`'s own; the rest are the fallbacks
+    when the robot cannot execute it."""
+    flat = result.magnitude.ravel()
+    for index in np.argsort(-flat, kind="stable"):
+        if flat[index] <= 0:
+            return
+        row, col = divmod(int(index), result.grid[1])
+        yield propose_from(result, (row, col), config)
+
+
+def _literal_strengths(
+    grey: np.ndarray,
+    mask: np.ndarray,
+    kept: tuple[slice, slice],
+    config: MwordConfig,
+    small_size: tuple[int, int],
+) -> np.ndarray:
+    """Algorithm 1 + 2 as written: the background blacked out by the segmentation (no fill, no
+    eroded mask) and each block filtered on its own, at the same analysis resolution as mWORD."""
+    cloth_only = grey[kept] * mask[kept].view(np.uint8)
+    small = cv2.resize(cloth_only, small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    row_edges, col_edges = (
+        _block_edges(small.shape[0], config.grid[0]),
+        _block_edges(small.shape[1], config.grid[1]),
+    )
+    return separate_block_amplitudes(small, config.gabor, config.gabor.scale, row_edges, col_edges)
+
+
+def _project_strengths(
+    small_grey: np.ndarray,
+    small_fraction: np.ndarray,
+    grey: np.ndarray,
+    mask: np.ndarray,
+    config: MwordConfig,
+) -> np.ndarray:
+    """The project's mWORD: background filled with the cloth's mean grey, the whole frame filtered
+    once per orientation, responses counted only inside the mask eroded by `margin_px`."""
+    gabor = config.gabor
+    small_mask = small_fraction >= 0.5
+    fill = float(small_grey[small_mask].mean()) if small_mask.any() else float(grey[mask].mean())
+    small_grey[~small_mask] = fill
+    margin = int(round(config.margin_px * gabor.scale))
+    valid = np.asarray(small_mask, np.uint8)
+    if margin > 0:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
+        valid = np.asarray(cv2.erode(valid, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1), np.uint8)
+    amplitudes = orientation_amplitudes(small_grey, gabor, gabor.scale, fill)
+    amplitudes *= valid[None].astype(np.float32)
+    return np.moveaxis(_block_means(amplitudes, config.grid), 0, -1)
 
 
 def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordResult:
@@ -215,69 +319,58 @@ def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordRe
             "no cloth found in the image: automatic segmentation needs a saturated cloth on a "
             "low-saturation table; otherwise pass HSV bounds (--hsv-lo/--hsv-hi)"
         )
-    moments = cv2.moments(mask.astype(np.uint8), binaryImage=True)
+    # The mask's bytes are 0/1, so plain moments equal binary ones (binaryImage=True is 6× slower).
+    moments = cv2.moments(mask.view(np.uint8))
     com = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
 
     gabor = config.gabor
-    scale = gabor.scale
     small_size = (max(1, width // gabor.decimation), max(1, height // gabor.decimation))
+    # Shrink the largest whole multiple of the decimation (a frame that is not one, 1280 by 6 say,
+    # loses its last few columns here): a whole factor keeps INTER_AREA on its fast path (4× faster).
+    kept = (slice(0, small_size[1] * gabor.decimation), slice(0, small_size[0] * gabor.decimation))
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    small_grey = cv2.resize(grey, small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
-    small_fraction = cv2.resize(mask.astype(np.float32), small_size, interpolation=cv2.INTER_AREA)
-    small_mask = small_fraction >= 0.5
-    fill = float(small_grey[small_mask].mean()) if small_mask.any() else float(grey[mask].mean())
-    small_grey[~small_mask] = fill
-    margin = int(round(config.margin_px * scale))
-    valid = np.asarray(small_mask, np.uint8)
-    if margin > 0:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
-        valid = np.asarray(cv2.erode(valid, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1), np.uint8)
-
-    amplitudes = orientation_amplitudes(small_grey, gabor, scale, fill)
-    amplitudes *= valid[None].astype(np.float32)
-    strengths = np.moveaxis(_block_means(amplitudes, config.grid), 0, -1)
+    small_fraction = cv2.resize(
+        mask[kept].view(np.uint8).astype(np.float32), small_size, interpolation=cv2.INTER_AREA
+    )
+    literal = config.mode == "thesis-literal"
+    if literal:
+        strengths = _literal_strengths(grey, mask, kept, config, small_size)
+    else:
+        small_grey = cv2.resize(grey[kept], small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        strengths = _project_strengths(small_grey, small_fraction, grey, mask, config)
     cloth_fraction = _block_means(small_fraction, config.grid)
 
     rows, cols = config.grid
-    block_h, block_w = height / rows, width / cols
     centers_v, centers_u = np.mgrid[0:rows, 0:cols].astype(np.float64)
-    centers_u, centers_v = (centers_u + 0.5) * block_w, (centers_v + 0.5) * block_h
-    magnitude, direction = block_directions(strengths, gabor.thetas(), centers_u, centers_v, com)
-
+    centers_u, centers_v = (centers_u + 0.5) * (width / cols), (centers_v + 0.5) * (height / rows)
+    magnitude, direction = block_directions(
+        strengths, gabor.thetas(), centers_u, centers_v, com, contrast=not literal
+    )
+    # The result holds float32; every decision (here and in ranked_proposals) is made on it.
+    magnitude, direction = magnitude.astype(np.float32), direction.astype(np.float32)
     center = np.unravel_index(int(np.argmax(magnitude)), magnitude.shape)
     center_block = (int(center[0]), int(center[1]))
     peak = float(magnitude[center_block])
-    stretch = direction[center_block]
-    outward = (centers_u[center_block] - com[0], centers_v[center_block] - com[1])
-    chosen = choose_operation_block(
-        magnitude,
-        center_block,
-        outward,
-        (block_h, block_w),
-        cloth_fraction,
-        config.min_cloth_fraction,
-        config.operation_tie_fraction * peak,
-    )
-    rule: OperationRule
-    if peak <= 0:
-        operation_block, rule, point = center_block, "none", None
-    else:
-        operation_block = chosen if chosen is not None else center_block
-        rule = "neighbour" if chosen is not None else "centre-fallback"
-        point = (float(centers_u[operation_block]), float(centers_v[operation_block]))
-    return MwordResult(
+    result = MwordResult(
         mask=mask,
         coverage=coverage(mask),
         com=(float(com[0]), float(com[1])),
-        magnitude=magnitude.astype(np.float32),
-        direction=direction.astype(np.float32),
+        magnitude=magnitude,
+        direction=direction,
         center_block=center_block,
-        stretch_direction=(float(stretch[0]), float(stretch[1])),
-        operation_block=operation_block,
-        operation_point=point,
-        operation_rule=rule,
+        stretch_direction=(0.0, 0.0),
+        operation_block=center_block,
+        operation_point=None,
+        operation_rule="none",
         stretch_distance_px=float(config.stretch.distance(peak)),
         image_size=(height, width),
         grid=config.grid,
         cloth_fraction=cloth_fraction.astype(np.float32),
     )
+    if peak > 0:
+        proposal = propose_from(result, center_block, config)
+        result.operation_block, result.operation_rule = proposal.operation_block, proposal.operation_rule
+        result.operation_point = proposal.operation_point
+    stretch = direction[center_block]
+    result.stretch_direction = (float(stretch[0]), float(stretch[1]))
+    return result

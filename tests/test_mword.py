@@ -5,6 +5,7 @@ import pytest
 
 from perception import GaborConfig, MwordConfig, PerceptionError, StretchConfig, analyze
 from perception.errors import ConfigError
+from perception.mword import ranked_proposals
 from perception.synthetic import RIDGE_CASES, RidgePatch, SyntheticCloth, render
 
 
@@ -159,3 +160,58 @@ def test_rgba_images_are_analysed_like_their_bgr():
 def test_bad_gabor_parameters_are_refused(kwargs, message):
     with pytest.raises(PerceptionError, match=message):
         GaborConfig(**kwargs)
+
+
+LITERAL = MwordConfig(mode="thesis-literal")
+
+
+def test_thesis_literal_blocks_see_only_their_own_pixels():
+    """Algorithm 2 filters each block on its own: a ridge patch inside one block changes that
+    block's sums and no other's, while the project's whole-frame filter lets it reach the
+    neighbours (blocks are 60 px; the ridges are drawn inside block (4, 7) only, 10 px from its
+    border)."""
+    plain = render(SyntheticCloth(seed=1))
+    ridged = plain.copy()
+    shade = 1 + 0.35 * np.cos(2 * np.pi * np.arange(430, 470) / 20.0)
+    ridged[250:290, 430:470] = (np.asarray(plain[250:290, 430:470], float) * shade[None, :, None]).astype(
+        np.uint8
+    )
+    changed = np.abs(analyze(ridged, LITERAL).magnitude - analyze(plain, LITERAL).magnitude) > 1e-4
+    assert changed[4, 7] and np.count_nonzero(changed) == 1
+    project = np.abs(analyze(ridged).magnitude - analyze(plain).magnitude) > 1e-4
+    assert np.count_nonzero(project) > 1
+
+
+def test_thesis_literal_counts_the_outline_as_a_wrinkle():
+    """No background fill and no eroded mask: on flat cloth the outline (inside blocks 2 and 9)
+    is the strongest edge, so an edge block beats every interior one by far, where the project's
+    mWORD scores the same block ~0; blocks off the cloth are black and score exactly 0."""
+    flat = render(SyntheticCloth(cloth_box=(150, 150, 570, 570), noise=3.0))
+    literal, project = analyze(flat, LITERAL), analyze(flat)
+    edge, interior = literal.magnitude[2, 6], literal.magnitude[6, 6]
+    assert edge > 10 * interior
+    assert literal.center_block[0] in (2, 9) or literal.center_block[1] in (2, 9)
+    assert project.magnitude[2, 6] < 0.02 * edge
+    assert np.all(literal.magnitude[literal.cloth_fraction == 0] == 0)
+
+
+def test_ranked_proposals_start_with_analyzes_and_go_down_by_magnitude():
+    spec = SyntheticCloth(
+        patches=(RidgePatch((450, 270), 30, amplitude=0.15), RidgePatch((270, 450), 100, amplitude=0.4))
+    )
+    config = MwordConfig()
+    result = analyze(render(spec), config)
+    proposals = list(ranked_proposals(result, config))
+    first = proposals[0]
+    assert first.center_block == result.center_block and first.operation_block == result.operation_block
+    assert first.operation_point == result.operation_point and first.operation_rule == result.operation_rule
+    assert first.stretch_direction == result.stretch_direction
+    magnitudes = [float(result.magnitude[p.center_block]) for p in proposals]
+    assert magnitudes == sorted(magnitudes, reverse=True) and min(magnitudes) > 0
+    assert len(proposals) == np.count_nonzero(result.magnitude > 0)
+
+
+def test_the_mode_is_part_of_the_config_file():
+    assert MwordConfig.from_dict({"mode": "thesis-literal"}) == LITERAL
+    with pytest.raises(ConfigError, match=r"\$.mode"):
+        MwordConfig.from_dict({"mode": "thesis"})
