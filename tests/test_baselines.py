@@ -6,10 +6,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.actions import executable_push, to_world
+from app.actions import ActionError, executable_push, to_world
 from app.engine import TrialEngine
 from app.policies import PolicyContext, make_policy
-from app.policies.fallback import MAX_DRAWS
+from app.policies.fallback import MAX_DRAWS, NothingExecutable
 from perception import MwordConfig, StretchConfig, analyze
 from perception.mword import ranked_proposals
 from robot.protocols import TargetRefused
@@ -165,13 +165,14 @@ def test_a_trial_ends_refused_only_when_nothing_executable_is_left(name, rig, tm
     lower = rig.world.config.workspace_lower
     nowhere = boxed(rig, lower, (lower[0] + 0.01, *rig.world.config.workspace_upper[1:]))
     policy = make_policy(name, PolicyContext(engine.config.mword, SEED, nowhere))
-    with pytest.raises(TargetRefused, match="none of") as refused:
+    with pytest.raises(NothingExecutable, match="none of") as refused:
         policy.decide(engine.last)
     if name in ("random", "outward-random"):
         assert f"none of {MAX_DRAWS} proposed" in str(refused.value)
     else:
         blocks = int(np.count_nonzero(policy.ranked(engine.last).magnitude > 0))
         assert f"none of {blocks} proposed" in str(refused.value)
+    assert isinstance(refused.value, ActionError) and isinstance(refused.value, TargetRefused)
     stop = engine.run_policy(policy)
     assert "could not act" in stop and "none of" in stop and engine.trial.steps == 0
     engine.close()

@@ -25,6 +25,12 @@ from .base import Observation
 MAX_DRAWS = 20
 
 
+class NothingExecutable(ActionError, TargetRefused):
+    """Every proposal a policy had was refused by the safety checks: the trial ends as refused.
+    Both an ActionError (no proposal, as the console reports it) and a TargetRefused (the robot's
+    checks said no, as the engine stops on it)."""
+
+
 @dataclass(frozen=True)
 class PolicyAction(PixelAction):
     """A policy's push and `tries`, the number of proposals checked until it (1: the first)."""
@@ -64,7 +70,7 @@ def first_executable(
 ) -> PolicyAction:
     """The first of `candidates` (at most `limit`) the engine would execute on `frame`: the engine's
     `executable_push` with the rig's robot check (a push beyond the reach is shortened, as the
-    engine shortens it). Raises TargetRefused when every one checked was refused, ActionError
+    engine shortens it). Raises NothingExecutable when every one checked was refused, ActionError
     when there was none to check."""
     tries, reason = 0, ""
     for action in candidates:
@@ -79,4 +85,4 @@ def first_executable(
         return PolicyAction(action.start, action.end, action.source, action.frame_index, tries)
     if tries == 0:
         raise ActionError("there is no push to propose on this frame")
-    raise TargetRefused(f"none of {tries} proposed pushes can be executed; the last: {reason}")
+    raise NothingExecutable(f"none of {tries} proposed pushes can be executed; the last: {reason}")
