@@ -229,28 +229,48 @@ class Proposal:
     stretch_direction: tuple[float, float]
 
 
+def _propose(
+    magnitude: np.ndarray,
+    direction: np.ndarray,
+    cloth_fraction: np.ndarray,
+    com: tuple[float, float],
+    block_size: tuple[float, float],
+    center_block: tuple[int, int],
+    config: MwordConfig,
+) -> Proposal:
+    block_h, block_w = block_size
+    center_u, center_v = (center_block[1] + 0.5) * block_w, (center_block[0] + 0.5) * block_h
+    chosen = choose_operation_block(
+        magnitude,
+        center_block,
+        (center_u - com[0], center_v - com[1]),
+        block_size,
+        cloth_fraction,
+        config.min_cloth_fraction,
+        config.operation_tie_fraction * float(magnitude[center_block]),
+    )
+    row, col = chosen if chosen is not None else center_block
+    dx, dy = direction[center_block]
+    return Proposal(
+        center_block,
+        (row, col),
+        "neighbour" if chosen is not None else "centre-fallback",
+        ((col + 0.5) * block_w, (row + 0.5) * block_h),
+        (float(dx), float(dy)),
+    )
+
+
 def propose_from(result: MwordResult, center_block: tuple[int, int], config: MwordConfig) -> Proposal:
     """The operation-point rule (`choose_operation_block`) around `center_block`, with that
     block's outward direction: what mWORD proposes when `center_block` is the one to start with."""
-    block_h, block_w = result.block_size
-    center_u, center_v = result.block_center(*center_block)
-    chosen = choose_operation_block(
+    return _propose(
         result.magnitude,
-        center_block,
-        (center_u - result.com[0], center_v - result.com[1]),
-        (block_h, block_w),
+        result.direction,
         result.cloth_fraction,
-        config.min_cloth_fraction,
-        config.operation_tie_fraction * float(result.magnitude[center_block]),
-    )
-    operation_block = chosen if chosen is not None else center_block
-    dx, dy = result.direction[center_block]
-    return Proposal(
+        result.com,
+        result.block_size,
         center_block,
-        operation_block,
-        "neighbour" if chosen is not None else "centre-fallback",
-        result.block_center(*operation_block),
-        (float(dx), float(dy)),
+        config,
     )
 
 
@@ -348,29 +368,27 @@ def analyze(image_bgr: np.ndarray, config: MwordConfig | None = None) -> MwordRe
     )
     # The result holds float32; every decision (here and in ranked_proposals) is made on it.
     magnitude, direction = magnitude.astype(np.float32), direction.astype(np.float32)
+    cloth_fraction = cloth_fraction.astype(np.float32)
+    com = (float(com[0]), float(com[1]))
     center = np.unravel_index(int(np.argmax(magnitude)), magnitude.shape)
     center_block = (int(center[0]), int(center[1]))
     peak = float(magnitude[center_block])
-    result = MwordResult(
+    block_size = (height / rows, width / cols)
+    proposal = _propose(magnitude, direction, cloth_fraction, com, block_size, center_block, config)
+    stretch = direction[center_block]
+    return MwordResult(
         mask=mask,
         coverage=coverage(mask),
-        com=(float(com[0]), float(com[1])),
+        com=com,
         magnitude=magnitude,
         direction=direction,
         center_block=center_block,
-        stretch_direction=(0.0, 0.0),
-        operation_block=center_block,
-        operation_point=None,
-        operation_rule="none",
+        stretch_direction=(float(stretch[0]), float(stretch[1])),
+        operation_block=proposal.operation_block if peak > 0 else center_block,
+        operation_point=proposal.operation_point if peak > 0 else None,
+        operation_rule=proposal.operation_rule if peak > 0 else "none",
         stretch_distance_px=float(config.stretch.distance(peak)),
         image_size=(height, width),
         grid=config.grid,
-        cloth_fraction=cloth_fraction.astype(np.float32),
+        cloth_fraction=cloth_fraction,
     )
-    if peak > 0:
-        proposal = propose_from(result, center_block, config)
-        result.operation_block, result.operation_rule = proposal.operation_block, proposal.operation_rule
-        result.operation_point = proposal.operation_point
-    stretch = direction[center_block]
-    result.stretch_direction = (float(stretch[0]), float(stretch[1]))
-    return result
