@@ -12,6 +12,7 @@ from app.policies import PolicyContext, make_policy
 from app.policies.fallback import MAX_DRAWS, NothingExecutable
 from perception import MwordConfig, StretchConfig, analyze
 from perception.mword import ranked_proposals
+from robot.geometry import pixels_to_plane
 from robot.protocols import TargetRefused
 from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
@@ -154,6 +155,25 @@ def test_mword_falls_back_to_the_next_block_the_robot_can_execute(name, rig, tmp
     for earlier in candidates[: action.tries - 1]:
         with pytest.raises(TargetRefused):
             executable_push(earlier, frame, narrow.table, narrow.robot.check_push)
+    engine.close()
+
+
+@pytest.mark.parametrize("name", ["random", "outward-random"])
+def test_a_stochastic_policy_draws_again_when_its_push_is_refused(name, rig, tmp_path):
+    """A box that ends at the cloth's centre refuses about half the draws: over ten decisions on
+    the same frame some needed more than one draw, and every push returned is executable."""
+    engine = engine_on(rig, tmp_path)
+    frame, result = engine.last.frame, engine.last.result
+    table_z = rig.table.cloth_top_z
+    com = pixels_to_plane(frame.intrinsics, frame.base_T_cam, np.array([result.com]), table_z)[0]
+    lower = list(rig.world.config.workspace_lower)
+    lower[1] = float(com[1])
+    half = boxed(rig, tuple(lower), rig.world.config.workspace_upper)
+    policy = make_policy(name, PolicyContext(engine.config.mword, SEED, half))
+    actions = [policy.decide(engine.last) for _ in range(10)]
+    assert max(a.tries for a in actions) > 1 and all(1 <= a.tries <= MAX_DRAWS for a in actions)
+    for action in actions:
+        executable_push(action, frame, half.table, half.robot.check_push)  # does not raise
     engine.close()
 
 
