@@ -512,9 +512,9 @@ class TrialEngine:
         """Let a policy act until the stop rule (or `should_continue` says no). Returns how the
         trial stopped, or None when `should_continue` ended the run with the trial still open.
 
-        A proposal the safety checks refuse, or none at all, ends the trial as `refused`: the policy
-        has already tried its alternatives (see app.policies) before proposing; a robot fault ends
-        it as `fault`.
+        A proposal the safety checks refuse, or none at all, ends the trial as `refused`: a policy
+        with alternatives has tried them before proposing (app/policies/fallback.py), so nothing
+        executable is left; a robot fault ends it as `fault`.
         """
         while self.trial is not None and self.trial.stop is None and should_continue():
             try:
