@@ -330,7 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
     names = ",".join(name for name in available_policies() if name != "human")
     p.add_argument(
-        "--policies", default="mword,random", help=f"comma-separated of {names} (default mword,random)"
+        "--policies",
+        default="mword,outward-random,random",
+        help=f"comma-separated of {names} (default mword,outward-random,random)",
     )
     p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
     p.add_argument(
@@ -341,7 +343,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-steps", type=int, default=MAX_STEPS, help=f"step budget per trial (default {MAX_STEPS})"
     )
-    p.add_argument("--baseline", default="random", help="compare the others with it (default random)")
+    p.add_argument(
+        "--baseline",
+        default="outward-random",
+        help="compare the others with it (default outward-random, the strongest image-only baseline)",
+    )
     p.add_argument(
         "--workers",
         type=int,

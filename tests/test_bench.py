@@ -53,6 +53,8 @@ def bench(out: Path, humans: Path, *extra: str) -> list[str]:
         "bench",
         "--policies",
         "mword,random",
+        "--baseline",
+        "random",
         "--tasks",
         "easy",
         "--max-steps",

@@ -32,7 +32,7 @@ def steps_without_timing(folder: Path) -> list[dict]:
 
 def test_a_ray_bench_matches_the_local_process_bench(tmp_path):
     def plan(out):
-        return BenchPlan(("mword", "random"), ("easy",), (0,), tmp_path / out, max_steps=1)
+        return BenchPlan(("mword", "random"), ("easy",), (0,), tmp_path / out, max_steps=1, baseline="random")
 
     local = run_bench(plan("local"), LocalRunner(2))
     ray = run_bench(plan("ray"), RayRunner(None, 2))

@@ -230,3 +230,20 @@ def test_the_success_interval_is_wilsons_score_interval():
         pytest.approx(centre - half, abs=1e-9),
         pytest.approx(centre + half, abs=1e-9),
     )
+
+
+def test_the_headline_asks_mword_against_the_baseline_and_each_ablation(tmp_path):
+    rows = [trial("mword", "easy", s, [0.8, 0.99 + 0.0005 * s]) for s in range(8)]
+    rows += [trial("outward-random", "easy", s, [0.8, 0.9]) for s in range(8)]
+    rows += [trial("mword-radial", "easy", s, [0.8, 0.95]) for s in range(8)]
+    report = BenchReport(
+        ("mword", "mword-radial", "outward-random"), ("easy",), tuple(range(8)), 8, 0.99, "outward-random",
+        tuple(rows), (), (),
+    )  # fmt: skip
+    write_reports(report, tmp_path, plot=False)
+    table = (tmp_path / "results.md").read_text(encoding="utf-8")
+    headline = table.split("## Headline", 1)[1].split("\n## ", 1)[0]
+    assert "**mWORD against outward-random** (easy) mword beats outward-random" in headline
+    assert "**mWORD against mword-radial: does the Gabor direction" in headline
+    assert "mword beats mword-radial" in headline and "Holm" in headline
+    assert "development seeds" in table  # seeds 0–7 are named as the development set

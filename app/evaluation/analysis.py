@@ -29,6 +29,13 @@ from .stats import (
     time_to_criterion,
 )
 
+MWORD = "mword"
+# What each ablation takes away from mWORD: its comparison with mWORD says whether that part helps.
+ABLATIONS = {
+    "mword-radial": "the Gabor direction (pushes radially from mWORD's point)",
+    "mword-literal": "the project's changes to Algorithm 2 (the thesis's per-block sums as written)",
+}
+
 # A verdict needs the bootstrap interval to exclude 0 *and* the signed-rank test to agree: with few
 # seeds the bootstrap interval is too narrow (4/4 wins cannot reach p < 0.05 in a signed-rank test).
 SIGNIFICANCE = 0.05
@@ -176,13 +183,14 @@ def comparisons(
     baseline: str,
     failed: Sequence[tuple[str, str, int]] = (),
 ) -> list[Comparison]:
-    """Every policy against the baseline, and every policy against the human where one played,
-    with Holm-adjusted p-values over the whole family."""
+    """Every policy against the baseline, every policy against the human where one played, and
+    mWORD against its ablations, with Holm-adjusted p-values over the whole family."""
+    wanted = [(a, b) for b in (baseline, HUMAN) for a in policies if a != b]
+    wanted += [(MWORD, b) for b in ABLATIONS if MWORD in policies and b in policies and b != baseline]
     found = []
     for task in tasks:
-        for b in (baseline, HUMAN):
-            for a in policies:
-                if a != b and (comparison := compare(results, a, b, task, failed)) is not None:
-                    found.append(comparison)
+        for a, b in wanted:
+            if (comparison := compare(results, a, b, task, failed)) is not None:
+                found.append(comparison)
     adjusted = holm([c.difference.p_value for c in found])
     return [dataclasses.replace(c, p_adjusted=p) for c, p in zip(found, adjusted, strict=True)]

@@ -81,7 +81,7 @@ class BenchPlan:
     seeds: tuple[int, ...]
     out: Path
     max_steps: int = MAX_STEPS
-    baseline: str = "random"
+    baseline: str = "outward-random"  # the strongest image-only baseline: the headline comparison
     human_root: Path | None = None
     profile: Profile = Profile("default", MwordConfig())  # perception settings for every trial
 

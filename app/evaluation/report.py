@@ -17,6 +17,8 @@ import numpy as np
 
 from ..policies import HUMAN
 from .analysis import (
+    ABLATIONS,
+    MWORD,
     SIGNIFICANCE,
     CellSummary,
     Comparison,
@@ -217,6 +219,7 @@ def table_markdown(report: BenchReport) -> str:
             lines.append(f"| {method} | {task} | {curve} |")
     failed = [(f.policy, f.task, f.seed) for f in report.failed]
     found = comparisons(report.results, report.policies, report.tasks, report.baseline, failed)
+    lines[2:2] = _headline(found, report.baseline)
     lines += [
         "",
         f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})",
@@ -254,6 +257,21 @@ def table_markdown(report: BenchReport) -> str:
             f"**Incomplete:** {report.pending} trial(s) not run yet; rerun with the same --out to finish.",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _headline(found: Sequence[Comparison], baseline: str) -> list[str]:
+    """What a lab asks first: does mWORD's detection beat the strongest image-only baseline, and
+    does each part of it (the Gabor direction, the project's changes) help? Verdicts as below."""
+    asked = [(MWORD, baseline, f"mWORD against {baseline}")]
+    asked += [
+        (MWORD, ablation, f"mWORD against {ablation}: does {what} matter?")
+        for ablation, what in ABLATIONS.items()
+    ]
+    lines = []
+    for a, b, question in asked:
+        for comparison in (c for c in found if (c.a, c.b) == (a, b)):
+            lines.append(f"- **{question}** ({comparison.task}) {comparison.verdict()}")
+    return ["## Headline", "", *lines, ""] if lines else []
 
 
 def _comparison_row(c: Comparison) -> str:
