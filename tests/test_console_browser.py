@@ -196,7 +196,7 @@ def test_an_observer_cannot_change_settings_or_move_the_robot_and_sees_why(brows
     assert observer.get_by_text(f"Observing — client {controller_client.client_id} has control").is_visible()
     for name in ("Execute", START, "Release control"):
         assert observer.get_by_role("button", name=name).is_disabled()
-    for label in ("Seed", "Stretch (px)", "Max steps", "Stop at rC >"):
+    for label in ("Seed", "Stretch (cm)", "Max steps", "Stop at rC >"):
         assert observer.get_by_label(label).is_disabled()
     steps = console.engine.trial.steps
     click_pixel(observer, console, observer_client, console.engine.last.result.operation_point)
