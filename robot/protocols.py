@@ -33,13 +33,19 @@ class RobotFault(MwordError, RuntimeError):
 
 @dataclass
 class Frame:
-    """One colour image with what is needed to map its pixels onto the table."""
+    """One colour image with what is needed to map its pixels onto the table.
+
+    `depth_m` is optional: a metric depth image (H, W) float32, z along the optical axis in metres,
+    aligned pixel for pixel with `image`, 0 where unknown — from cameras that have one (the sim's
+    depth render, a D435's depth aligned to colour), for the wrinkle height (`perception.height`);
+    a folder of images has none."""
 
     image: np.ndarray  # (H, W, 3) uint8 BGR
     intrinsics: CameraIntrinsics
     base_T_cam: np.ndarray  # 4×4, OpenCV camera frame in the robot base frame
     timestamp: float
     index: int = 0
+    depth_m: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -7,6 +7,10 @@ bit for bit, a changed state gives different noise, and it costs ~2 ms instead o
 fresh normal draws. The renderer's GL context belongs to
 the thread that created it, so `read()` creates it lazily on first use in the calling thread and
 must keep being called from that thread (the console renders from one frame thread).
+
+With `depth` (the default) every frame also carries MuJoCo's metric depth render of the same scene
+(`Renderer.enable_depth_rendering()`: z along the optical axis, metres, ~10 ms more per changed
+frame), noise-free, for the wrinkle height (`perception.height`).
 """
 
 from __future__ import annotations
@@ -36,8 +40,9 @@ def noise_tile(size: int) -> np.ndarray:
 
 
 class SimCamera:
-    def __init__(self, world: SimWorld) -> None:
+    def __init__(self, world: SimWorld, depth: bool = True) -> None:
         self.world = world
+        self.depth = depth
         config = world.config
         self._intrinsics = CameraIntrinsics.from_fovy(
             config.image_size, config.image_size, config.camera_fovy
@@ -86,6 +91,7 @@ class SimCamera:
             checksum = zlib.crc32(self.world.data.qpos.tobytes())
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         rgb = self._add_noise(renderer.render(), checksum)
+        depth = self._render_depth(renderer) if self.depth else None
         self._index += 1
         self._last_version = version
         self._last = Frame(
@@ -94,8 +100,18 @@ class SimCamera:
             base_T_cam=self.base_T_cam,
             timestamp=sim_time if sim_time else time.time(),
             index=self._index,
+            depth_m=depth,
         )
         return self._last
+
+    @staticmethod
+    def _render_depth(renderer: mujoco.Renderer) -> np.ndarray:
+        """The depth of the scene last updated (the same snapshot as the colour image)."""
+        renderer.enable_depth_rendering()
+        try:
+            return renderer.render()
+        finally:
+            renderer.disable_depth_rendering()
 
     def _add_noise(self, rgb: np.ndarray, checksum: int) -> np.ndarray:
         row, col = checksum % NOISE_MARGIN, (checksum // NOISE_MARGIN) % NOISE_MARGIN
