@@ -3,8 +3,10 @@
 - `query_devices()` runs before `pipeline.start()`, so a missing camera is reported in a fraction
   of a second (a bare `start()` takes ~15 s to fail).
 - Intrinsics come from the colour stream profile (Brown–Conrady coefficients are OpenCV's
-  k1, k2, p1, p2, k3). Only colour is streamed: pixels map onto the table plane through the
-  calibrated pose, and no part of the product reads depth.
+  k1, k2, p1, p2, k3). Pixels map onto the table plane through the calibrated pose; depth (on by
+  default) is aligned to colour (`rs.align(rs.stream.color)`, so depth pixel = colour pixel, in
+  the colour intrinsics) and scaled to metres for the wrinkle height (`Frame.depth_m`, 0 where
+  the D435 has none). A recording without a depth stream gives frames without depth.
 - A background thread drains the pipeline and keeps the latest frame, so `read()` never returns
   a stale frame from the driver's queue.
 - A recorded `.db3` (or older `.bag`) file plays as the camera, every frame in order.
@@ -55,6 +57,7 @@ class RealSenseConfig:
     fps: int = 30
     serial: str | None = None
     timeout_s: float = 2.0
+    depth: bool = True  # stream depth at the colour size (the D435 serves 1280×720 z16 at 30 fps)
 
     def __post_init__(self) -> None:
         if not (
@@ -88,6 +91,8 @@ class RealSenseCamera:
         self.pipeline: Any = None
         self.playback: Any = None
         self._sensors: list = []  # a recording's sensors, streamed without a pipeline
+        self._depth_scale: float | None = None  # metres per z16 unit, when depth is streamed
+        self._align = rs.align(rs.stream.color)
         if recording is not None:
             streams = self._open_recording(context, Path(recording))
         else:
@@ -115,6 +120,8 @@ class RealSenseCamera:
         if config.serial is not None:
             streams.enable_device(config.serial)
         streams.enable_stream(rs.stream.color, config.width, config.height, rs.format.bgr8, config.fps)
+        if config.depth:
+            streams.enable_stream(rs.stream.depth, config.width, config.height, rs.format.z16, config.fps)
         self.source = devices[0].get_info(rs.camera_info.name)
         pipeline = self.pipeline = rs.pipeline(context)
         try:
@@ -122,6 +129,8 @@ class RealSenseCamera:
         except RuntimeError as error:
             raise DeviceUnavailable(f"the RealSense pipeline did not start ({error})") from error
         self._wait_for_frames = pipeline.wait_for_frames
+        if config.depth:
+            self._depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
         return list(profile.get_streams())
 
     def _open_recording(self, context, path: Path):
@@ -144,6 +153,8 @@ class RealSenseCamera:
         self._sensors = list(device.query_sensors())
         streams = []
         for sensor in self._sensors:
+            if sensor.is_depth_sensor():
+                self._depth_scale = float(sensor.as_depth_sensor().get_depth_scale())
             profiles = sensor.get_stream_profiles()
             sensor.open(profiles)
             sensor.start(syncer)
@@ -175,7 +186,7 @@ class RealSenseCamera:
                     )
                     self._condition.notify_all()
                 return
-            color = frames.get_color_frame()
+            color, depth_m = self._color_and_depth(frames)
             if not color:
                 continue
             frame = Frame(
@@ -184,6 +195,7 @@ class RealSenseCamera:
                 base_T_cam=self.pose() if self.pose else np.eye(4),
                 timestamp=time.time(),
                 index=index,
+                depth_m=depth_m,
             )
             index += 1
             with self._condition:
@@ -192,6 +204,14 @@ class RealSenseCamera:
             if self.playback is not None:  # a recording is read at the pace it is consumed
                 with self._condition:
                     self._condition.wait_for(partial(self._consumed, frame.index))
+
+    def _color_and_depth(self, frames) -> tuple[Any, np.ndarray | None]:
+        """The colour frame and, when the set holds depth too, that depth aligned to it in metres."""
+        if self._depth_scale is None or not (frames.get_depth_frame() and frames.get_color_frame()):
+            return frames.get_color_frame(), None
+        aligned = self._align.process(frames)
+        raw = np.asanyarray(aligned.get_depth_frame().get_data())
+        return aligned.get_color_frame(), raw.astype(np.float32) * np.float32(self._depth_scale)
 
     def _consumed(self, index: int) -> bool:
         return self._taken >= index or not self._running
