@@ -1,8 +1,10 @@
-"""Simulated-world speed: physics step, one render, one press–drag action, a whole 8-step mWORD
-trial, one mesh-oracle planning step, task builds.
+"""Simulated-world speed: physics step, one render (colour, depth, with the finger's shadow), the
+wrinkle height, one press–drag action, a whole 8-step mWORD trial, one mesh-oracle planning step,
+task builds.
 
-Targets (issue 13): render ≤ 15 ms per 720² frame, one action ≤ 1.5 s wall, an 8-step trial
-≤ 20 s wall, on this machine. The sim-time / wall-time ratio says how much faster (> 1) or slower
+Targets (issue 25): task build ≤ 8 s, one press–drag–lift ≤ 1.0 s wall, an oracle plan ≤ 3 s per
+step; (issue 13) render ≤ 15 ms per 720² frame, an 8-step trial ≤ 20 s wall, on this machine.
+The sim-time / wall-time ratio says how much faster (> 1) or slower
 than real time physics runs. The model before issue 13 (main at 24c5a98, same machine):
 step 4.3 ms, render 8.7 ms, action 0.80 s, build easy 3.3 s / hard 4.8 s.
 
@@ -28,6 +30,7 @@ import mujoco
 
 from app.actions import PixelAction, executable_push
 from perception import analyze
+from perception.height import measure_height
 from robot.protocols import TargetRefused
 from robot.sim import SimWorld
 from robot.sim.camera import SimCamera
@@ -60,8 +63,11 @@ def main() -> None:
         f"{config.image_size}^2 camera; model build {build_s * 1e3:.0f} ms"
     )
     for task in ("easy", "hard"):
-        build_s = timed(lambda name=task: build_task(world, name, 0))
-        print(f"build task {task:4s} (seed 0, uncached): {build_s:.2f} s")
+        builds = [timed(lambda name=task, seed=seed: build_task(world, name, seed)) for seed in range(3)]
+        print(
+            f"build task {task:4s} (seeds 0-2, uncached): median {statistics.median(builds):.2f} s, "
+            f"max {max(builds):.2f} s  target <= 8 s"
+        )
 
     build_task(world, "easy", 0)
     steps = []
@@ -81,9 +87,38 @@ def main() -> None:
         world.simulate(config.timestep)
         renders.append(timed(camera.read))
     print(
-        f"render 720x720 (shadows off):      median {statistics.median(renders) * 1e3:6.2f} ms  "
-        "target <= 15 ms"
+        f"render 720x720 colour + depth:     median {statistics.median(renders) * 1e3:6.2f} ms  "
+        "target <= 15 ms (colour)"
     )
+    camera.depth = False
+    colour = []
+    for _ in range(30):
+        world.simulate(config.timestep)
+        colour.append(timed(camera.read))
+    camera.depth = True
+    print(f"render 720x720 colour only:        median {statistics.median(colour) * 1e3:6.2f} ms")
+    world.teleport_finger((config.cloth_center[0], config.cloth_center[1], 0.1))
+    shadowed = []
+    for _ in range(30):
+        world.simulate(config.timestep)
+        shadowed.append(timed(camera.read))
+    world.teleport_finger(config.home)
+    print(
+        f"render with the finger's shadow:   median {statistics.median(shadowed) * 1e3:6.2f} ms "
+        "(colour + depth)"
+    )
+    frame = camera.read()
+    mask = analyze(frame.image).mask
+    assert frame.depth_m is not None
+    height_s = [
+        timed(
+            lambda: measure_height(
+                frame.depth_m, mask, frame.intrinsics.K, frame.base_T_cam, config.table.cloth_top_z
+            )
+        )
+        for _ in range(20)
+    ]
+    print(f"wrinkle height from depth:         median {statistics.median(height_s) * 1e3:6.2f} ms")
 
     start_state = world.get_state()
     walls, sims = [], []
@@ -108,7 +143,7 @@ def main() -> None:
     wall, sim = statistics.median(walls), statistics.median(sims)
     print(
         f"press-drag-lift action ({len(walls)} runs): median {wall:6.2f} s wall, {sim:.2f} s sim "
-        f"-> sim/wall {sim / wall:.2f}  target <= 1.5 s wall"
+        f"-> sim/wall {sim / wall:.2f}  target <= 1.0 s wall"
     )
     print(
         f"whole {args.actions}-step mWORD trial (render, analyze, push): {trial_s:6.2f} s wall  "
@@ -121,6 +156,7 @@ def main() -> None:
     plan_s = statistics.median(plans)
     print(
         f"mesh oracle plan ({oracle.candidates} candidates, lookahead): median {plan_s:6.2f} s wall per step"
+        "  target <= 3 s"
     )
     camera.close()
 

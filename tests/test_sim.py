@@ -8,12 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.actions import PixelAction, to_world
 from perception import analyze
 from robot.geometry import pixels_to_plane, project_points
 from robot.protocols import Camera, Push, Robot, TargetRefused
 from robot.sim import SimWorld, mesh
 from robot.sim.camera import SimCamera
+from robot.sim.oracle import MeshOracle
 from robot.sim.robot import SimRobot
 from robot.sim.tasks import cache_path, load_task
 
@@ -37,14 +37,6 @@ def easy_state(sim):
 
 def coverage(camera: SimCamera) -> float:
     return analyze(camera.read().image).coverage
-
-
-def mword_push(world, camera) -> tuple[Push, float]:
-    """mWORD's proposal on the current frame in metres, as the engine maps it, and the coverage."""
-    frame = camera.read()
-    result = analyze(frame.image)
-    action = PixelAction(result.operation_point, result.stretch_end, "mword")
-    return to_world(action, frame, world.config.table), result.coverage
 
 
 def test_the_sim_is_a_camera_and_a_robot(sim):
@@ -96,14 +88,17 @@ def test_the_flat_reference_covers_the_whole_cloth(sim):
     assert coverage(camera) == pytest.approx(expected, rel=0.03)
 
 
-def test_mwords_drag_raises_coverage_and_an_inward_drag_buckles_flat_cloth(sim, easy_state):
-    """Pushing is not free ironing: the same drag that flattens a wrinkle makes one when it runs
-    toward the middle of a flat cloth (the cloth under the finger goes with it, the cloth ahead
-    buckles and stays buckled)."""
+def test_a_drag_toward_the_flat_shape_raises_coverage_and_an_inward_drag_buckles_flat_cloth(sim, easy_state):
+    """Pushing is not free ironing: a drag that pulls a crumpled cloth toward its flat shape (the
+    mesh oracle's, which knows the mesh) raises the camera's coverage, while the same kind of drag
+    run toward the middle of a flat cloth buckles it (the cloth under the finger goes with it, the
+    cloth ahead buckles and stays buckled)."""
     world, camera, robot = sim
     world.set_state(easy_state)
-    push, before = mword_push(world, camera)
-    robot.push(push)
+    before = coverage(camera)
+    start, end = MeshOracle(world.config, candidates=2).plan(world)
+    world.press_drag_lift(start, end)
+    world.simulate(0.2)
     assert coverage(camera) > before + 0.003
     world.reset_flat()
     flat = coverage(camera)
@@ -179,19 +174,20 @@ def test_refused_targets_move_nothing(sim, easy_state, point, direction, distanc
 
 
 def test_e_stop_ends_the_drag_and_refuses_new_pushes(sim, easy_state):
+    """A long drag across the cloth's middle (any push will do; this one is in the reach for every
+    task state), stopped a quarter of a second in."""
     world, camera, robot = sim
     world.set_state(easy_state)
-    push, _ = mword_push(world, camera)
-    point = push.point
+    point, direction = (0.40, 0.0, world.config.table.finger_center_z), (1.0, 0.0)
     timer = threading.Timer(0.25, robot.stop)
     timer.start()
-    report = robot.push(Push.of(point, push.direction, 0.2))
+    report = robot.push(Push.of(point, direction, 0.2))
     timer.join()
     dragged = np.linalg.norm(np.subtract(report.end[:2], point[:2]))
     assert dragged < 0.15
     assert report.stopped and "e-stop" in report.message and "stopped" in robot.state()
     with pytest.raises(TargetRefused, match="e-stop"):
-        robot.push(Push.of(point, push.direction, 0.05))
+        robot.push(Push.of(point, direction, 0.05))
     robot.reset_stop()
     assert robot.state() == "idle"
 

@@ -66,10 +66,15 @@ def test_a_build_with_the_e_stop_engaged_is_whole_cached_and_the_same_bit_for_bi
     assert not np.allclose(world.cloth_vertices(), SimWorld().cloth_vertices(), atol=0.01)
 
 
-def flap_heights(vertices: np.ndarray, rest: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Heights (m) of the vertices of upside-down triangles: the folded flap."""
+def flap_heights(vertices: np.ndarray, rest: np.ndarray, triangles: np.ndarray, corners) -> np.ndarray:
+    """Heights (m) of the vertices of upside-down triangles of the folded flap: those whose flat
+    positions lie inside a corner's fold (the crease of a corner laid on the middle runs 0.18–0.22 m
+    from it in |dx| + |dy|), not those of a crumpling ridge that leans over elsewhere."""
     flipped = np.sign(mesh.signed_areas(vertices, triangles)) != np.sign(mesh.signed_areas(rest, triangles))
-    return vertices[np.unique(triangles[flipped]), 2]
+    corner_distance = np.abs(rest[:, None, :2] - rest[list(corners), None, :2].transpose(1, 0, 2)).sum(-1)
+    in_flap = corner_distance.min(axis=1) < 0.17
+    flap = flipped & in_flap[triangles].all(axis=1)
+    return vertices[np.unique(triangles[flap]), 2]
 
 
 def test_the_hard_flap_lies_flat_on_the_cloth(world, geometry):
@@ -77,7 +82,8 @@ def test_the_hard_flap_lies_flat_on_the_cloth(world, geometry):
     the old recipe (ironing drags, any corner) left it standing at a median of 15–29 mm."""
     rest, triangles, _ = geometry
     load_task(world, "hard", SEED)
-    heights = flap_heights(world.cloth_vertices(), rest, triangles)
+    heights = flap_heights(world.cloth_vertices(), rest, triangles, world.config.corner_vertices)
+    assert len(heights) > 40, "the flap is a corner of about 1/8 of the cloth"
     assert np.median(heights) < 0.012
     assert np.percentile(heights, 90) < 0.018
 

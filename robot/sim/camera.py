@@ -1,12 +1,17 @@
 """The simulated top-down camera: MuJoCo's offscreen renderer as a `Camera`.
 
-Shadows are off (they put blotchy artefacts on the cloth). Each frame gets mild sensor noise
-(σ ≈ 2 grey levels, like a RealSense colour stream in room light) cut from one fixed noise tile
-at an offset taken from a checksum of the physics state: the same state gives the same image
-bit for bit, a changed state gives different noise, and it costs ~2 ms instead of ~15 ms for
-fresh normal draws. The renderer's GL context belongs to
-the thread that created it, so `read()` creates it lazily on first use in the calling thread and
-must keep being called from that thread (the console renders from one frame thread).
+The sun casts a soft shadow (`bulbradius`) of the finger only: the cloth's shadow on itself put
+blotchy stripes along the mesh's triangle diagonals and the table's on itself rows of dots.
+Shadows double the render time on a software GL, so they are drawn only while the finger's shadow
+can fall in view; an observation (finger at home) pays for them only when the sun throws the home
+finger's shadow into the view.
+
+Each frame gets mild sensor noise (σ ≈ 2 grey levels, like a RealSense colour stream in room
+light) cut from one fixed noise tile at an offset taken from a checksum of the physics state: the
+same state gives the same image bit for bit, a changed state gives different noise, and it costs
+~2 ms instead of ~15 ms for fresh normal draws. The renderer's GL context belongs to the thread
+that created it, so `read()` creates it lazily on first use in the calling thread and must keep
+being called from that thread (the console renders from one frame thread).
 
 With `depth` (the default) every frame also carries MuJoCo's metric depth render of the same scene
 (`Renderer.enable_depth_rendering()`: z along the optical axis, metres, ~10 ms more per changed
@@ -87,9 +92,10 @@ class SimCamera:
             if self._last is not None and self._last_version == version:
                 return self._last
             renderer.update_scene(self.world.data, camera="top")
+            finger = self.world.finger_position()
             sim_time = float(self.world.data.time)
             checksum = zlib.crc32(self.world.data.qpos.tobytes())
-        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self._set_shadows(renderer.scene, finger)
         rgb = self._add_noise(renderer.render(), checksum)
         depth = self._render_depth(renderer) if self.depth else None
         self._index += 1
@@ -103,6 +109,20 @@ class SimCamera:
             depth_m=depth,
         )
         return self._last
+
+    def _set_shadows(self, scene: mujoco.MjvScene, finger: np.ndarray) -> None:
+        """Shadows on only while the finger's shadow (cast along the sun onto the table) can be in
+        view, and cast by the finger alone (a plane or flex shadowing itself shows acne)."""
+        config, model = self.world.config, self.world.model
+        sun = np.asarray(model.light_dir[model.light("sun").id], float)
+        shadow = finger[:2] - sun[:2] / sun[2] * finger[2]
+        reach = config.view_extent / 2 + 2 * config.finger_radius
+        in_view = bool(np.all(np.abs(shadow - np.asarray(config.cloth_center)) < reach))
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = in_view
+        ball = model.geom("ball").id
+        for geom in scene.geoms[: scene.ngeom]:
+            if not (geom.objtype == mujoco.mjtObj.mjOBJ_GEOM and geom.objid == ball):
+                geom.castshadow = 0
 
     @staticmethod
     def _render_depth(renderer: mujoco.Renderer) -> np.ndarray:

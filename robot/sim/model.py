@@ -18,10 +18,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from ..geometry import TableGeometry
+from .appearance import assets_xml
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,10 @@ class SimConfig:
     finger_friction: float = 1.2  # a rubber-tipped finger on cotton
     finger_table_friction: float = 0.1
     finger_mass: float = 0.5  # kg; soft contacts sink by ~F·(2·timestep)²/m: 0.1 kg sank 2.5 mm at 1 N
+    # N·s/m on the finger's vertical slide, as an arm's impedance controller damps a fall: undamped, the
+    # capped press dropped the ball off a collapsing 3–4 cm ridge onto the table at ~0.7 m/s and it
+    # sank 2.2 mm into it (dev easy seed 5, random pushes); at 20 it lands at ≤ 0.15 m/s and sinks 0.8 mm.
+    finger_z_damping: float = 20.0
     press_force: float = 3.0  # N: the Franka's default press (stiffness_z 300 N/m × press_depth 10 mm)
     # The finger-centre box (base frame, m) pushes must stay in: the Panda's tool-down reach at table
     # height (PandaReach, checked separately) is the real limit, so the box only bounds the table
@@ -95,48 +99,6 @@ class SimConfig:
         )
 
 
-FABRIC_TEXELS = 512  # over the 0.4 m cloth: 0.8 mm per texel, a thread every 2 texels
-
-
-def fabric_texture(texels: int = FABRIC_TEXELS) -> np.ndarray:
-    """(texels, texels, 3) uint8 plain-weave shading, the same every time: alternating warp and
-    weft floats, per-thread brightness (uneven yarn) and a soft mottle, all within ±12 % so the
-    cloth stays one saturated colour for segmentation and the Gabor bank (λ ≈ 20 px) ignores it."""
-    rng = np.random.default_rng(1234)
-    i, j = np.mgrid[0:texels, 0:texels]
-    over = ((i // 2 + j // 2) % 2).astype(float)  # which yarn lies on top in each 2×2 cell
-    warp, weft = rng.normal(0, 0.04, texels)[j], rng.normal(0, 0.04, texels)[i]
-    across = np.cos(np.pi * (np.where(over > 0, i, j) % 2 - 0.5))  # yarn crown bright, gaps dark
-    coarse = rng.normal(0, 1, (texels // 32, texels // 32))
-    mottle = np.kron(coarse, np.ones((32, 32)))
-    mottle = np.real(
-        np.fft.ifft2(np.fft.fft2(mottle) * np.fft.fft2(np.outer(*[np.hanning(33)] * 2), mottle.shape))
-    )
-    mottle = 0.03 * mottle / (np.abs(mottle).max() + 1e-12)
-    shade = 0.90 + 0.06 * across + np.where(over > 0, warp, weft) + mottle
-    grey = np.clip(shade, 0.0, 1.0) * 255
-    return np.repeat(grey[..., None], 3, axis=2).astype(np.uint8)
-
-
-def paint_fabric(model: mujoco.MjModel) -> None:
-    """Replace the placeholder `fabric` texture with `fabric_texture()` (before any renderer
-    uploads textures: MjModel textures are plain arrays until then)."""
-    texture = model.texture("fabric")
-    start, size = int(model.tex_adr[texture.id]), FABRIC_TEXELS * FABRIC_TEXELS * 3
-    model.tex_data[start : start + size] = fabric_texture().reshape(-1)
-
-
-def apply_lighting(model: mujoco.MjModel, seed: int) -> None:
-    """Vary the sun's direction and brightness and the ambient light per task seed (like a lab
-    across a day): deterministic in the seed, so the same task renders the same image."""
-    rng = np.random.default_rng([seed, 77])
-    sun = model.light("sun").id
-    azimuth, tilt = rng.uniform(0, 2 * np.pi), rng.uniform(0.25, 0.6)
-    model.light_dir[sun] = [np.cos(azimuth) * tilt, np.sin(azimuth) * tilt, -1.0]
-    model.light_diffuse[sun] = [rng.uniform(0.55, 0.75)] * 3
-    model.vis.headlight.ambient[:] = [rng.uniform(0.10, 0.20)] * 3
-
-
 def build_xml(config: SimConfig) -> str:
     n, spacing = config.grid, config.cloth_size / (config.grid - 1)
     cx, cy = config.cloth_center
@@ -158,27 +120,24 @@ def build_xml(config: SimConfig) -> str:
           cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="{config.image_size}" offheight="{config.image_size}"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="1024" offsamples="0"/>
     <headlight ambient="0.15 0.15 0.15" diffuse="0.25 0.25 0.25" specular="0 0 0"/>
   </visual>
   <asset>
-    <material name="table" rgba="0.47 0.47 0.46 1" specular="0" shininess="0"/>
-    <texture name="fabric" type="2d" builtin="flat" width="{FABRIC_TEXELS}" height="{FABRIC_TEXELS}"
-             rgb1="1 1 1"/>
-    <material name="cloth" texture="fabric" rgba="0.12 0.32 0.85 1" specular="0" shininess="0"/>
+{assets_xml()}
     <material name="finger" rgba="0.85 0.85 0.82 1" specular="0.2"/>
   </asset>
   <worldbody>
-    <light name="sun" directional="true" pos="{cx} {cy} 1" dir="0.45 0.35 -1" castshadow="false"
-           diffuse="0.65 0.65 0.65" specular="0 0 0"/>
-    <geom name="table" type="plane" pos="{cx} {cy} 0" size="0.6 0.5 0.01" material="table"
+    <light name="sun" directional="true" pos="{cx} {cy} 1" dir="0.45 0.35 -1" castshadow="true"
+           bulbradius="0.04" diffuse="0.65 0.65 0.65" specular="0.25 0.25 0.25"/>
+    <geom name="table" type="plane" pos="{cx} {cy} 0" size="0.6 0.5 0.01" material="table_laminate"
           contype="1" conaffinity="1" friction="{config.table_friction}" priority="1"
           solref="{config.contact_solref}" solimp="{config.contact_solimp}"/>
     <camera name="top" pos="{cx} {cy} {config.camera_height}" fovy="{config.camera_fovy}"/>
     <body name="finger" gravcomp="1">
       <joint name="finger_x" type="slide" axis="1 0 0" range="-0.2 1.2" damping="0"/>
       <joint name="finger_y" type="slide" axis="0 1 0" range="-0.7 0.7"/>
-      <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6"/>
+      <joint name="finger_z" type="slide" axis="0 0 1" range="-0.1 0.6" damping="{config.finger_z_damping}"/>
       <geom name="ball" type="sphere" size="{config.finger_radius}" mass="{config.finger_mass}"
             material="finger"
             contype="2" conaffinity="2" condim="3" friction="{config.finger_friction}" priority="2"

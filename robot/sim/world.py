@@ -18,7 +18,8 @@ import numpy as np
 from perception.errors import MwordError
 
 from . import mesh
-from .model import SimConfig, build_xml, paint_fabric
+from .appearance import paint
+from .model import SimConfig, build_xml
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 CLEARANCE = 0.01  # m of air between the finger and the highest cloth point when moving above it
@@ -37,7 +38,7 @@ class SimWorld:
     def __init__(self, config: SimConfig = SimConfig()) -> None:
         self.config = config
         self.model = mujoco.MjModel.from_xml_string(build_xml(config))
-        paint_fabric(self.model)
+        paint(self.model)
         self.data = mujoco.MjData(self.model)
         self.lock = threading.RLock()
         self._finger_qpos = self.model.joint("finger_x").qposadr[0]
@@ -173,11 +174,27 @@ class SimWorld:
         lift_time: float = 0.12,
         honour_stop: bool = True,
     ) -> list[tuple[float, float, float]]:
-        """Press at start with the capped force, drag to end at `speed` m/s, lift. Returns the
-        finger path sampled along the drag and records the finger centre's lowest z in
-        `last_lowest_z`. Stops early if `stop_requested` is set, unless `honour_stop` is False
-        (the task builder: a state it builds must be the whole recipe, never a stopped half)."""
-        start_xy, end_xy = np.asarray(start_xy, float), np.asarray(end_xy, float)
+        """Press at start with the capped force, drag to end at `speed` m/s, lift: the straight
+        case of `press_drag_path`."""
+        path = np.array([start_xy, end_xy], float)
+        return self.press_drag_path(path, speed, press_time, lift_time, honour_stop)
+
+    def press_drag_path(
+        self,
+        path_xy: np.ndarray,
+        speed: float = 0.25,
+        press_time: float = 0.15,
+        lift_time: float = 0.12,
+        honour_stop: bool = True,
+    ) -> list[tuple[float, float, float]]:
+        """Press at the first point of the polyline `path_xy` (K, 2) with the capped force, drag
+        along it at `speed` m/s, lift. Returns the finger path sampled along the drag and records
+        the finger centre's lowest z in `last_lowest_z`. Stops early if `stop_requested` is set,
+        unless `honour_stop` is False (the task builder: a state it builds must be the whole
+        recipe, never a stopped half). The task builder's curved drags (twists) use the polyline."""
+        path_xy = np.asarray(path_xy, float).reshape(-1, 2)
+        start_xy = path_xy[0]
+        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
         above = self.clear_height()
         self.teleport_finger((start_xy[0], start_xy[1], self.touch_height(start_xy)))
         press_target = -0.05  # below the table: the capped force, not the target, sets the press
@@ -190,27 +207,28 @@ class SimWorld:
             lowest[0] = min(lowest[0], float(self.data.qpos[z_index]))
 
         self.simulate(press_time, track)
-        drag_steps = max(1, int(np.linalg.norm(end_xy - start_xy) / speed / self.model.opt.timestep))
-        path: list[tuple[float, float, float]] = []
+        drag_steps = max(1, int(lengths[-1] / speed / self.model.opt.timestep))
+        sampled: list[tuple[float, float, float]] = []
 
         def ramp(i: int) -> None:
             track(i)
             if honour_stop and self.stop_requested.is_set():
                 return
-            target = start_xy + (end_xy - start_xy) * min(1.0, (i + 1) / drag_steps)
-            self.data.ctrl[0:2] = target
+            along = lengths[-1] * min(1.0, (i + 1) / drag_steps)
+            self.data.ctrl[0] = np.interp(along, lengths, path_xy[:, 0])
+            self.data.ctrl[1] = np.interp(along, lengths, path_xy[:, 1])
             if i % 5 == 0:
-                path.append(_xyz(self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
+                sampled.append(_xyz(self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
 
         self.simulate(drag_steps * self.model.opt.timestep, ramp)
         self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
-        path.append(_xyz(self.finger_position()))
+        sampled.append(_xyz(self.finger_position()))
         with self.lock:
             self.data.ctrl[0:2] = self.finger_position()[:2]
             self.data.ctrl[2] = above
         self.simulate(lift_time)
         self.teleport_finger(self.config.home)
-        return path
+        return sampled
 
     def fold_corner(
         self, corner: int, landing_xy: np.ndarray, height: float = 0.08, seconds: float = 1.2
