@@ -46,7 +46,9 @@ BUILDER_VERSION = 5
 # drawn until the cloth is there, `MAX_STROKES` are kept or `ATTEMPTS` drawn.
 TARGET_RC = {"easy": (0.76, 0.86), "hard": (0.66, 0.76)}
 MAX_STROKES = {"easy": 5, "hard": 3}
-ATTEMPTS = 10  # strokes drawn at most per state (those that fold over or do not crumple are undone)
+# Strokes drawn at most per state (those that fold over or do not crumple are undone). Under hard's
+# low ridge cap most strokes are undone, and ten draws made a hard build 28 s (bench/sim.py).
+ATTEMPTS = {"easy": 10, "hard": 5}
 GIVE_UP = 4  # undone strokes in a row that end the crumpling: the cloth holds no more without folding
 MIN_GATHER = 0.01  # rC a kept stroke must take away: a random stroke flattens about as often as not
 MAX_FLIPPED = 0.015  # share of triangles the crumpling may turn upside down
@@ -128,7 +130,7 @@ def crumple(world: SimWorld, rng: np.random.Generator, task: TaskName) -> list[S
     seed's target (`TARGET_RC`), so difficulty is set by what the camera will measure, not by any
     policy.
 
-    A stroke is undone and another drawn (at most `ATTEMPTS` draws in all) if it turns more than
+    A stroke is undone and another drawn (at most `ATTEMPTS[task]` draws in all) if it turns more than
     `MAX_FLIPPED` of the triangles upside down (beyond those a hard task's fold already flipped),
     raises a ridge above `MAX_RIDGE` (or above the fold) — as a person making "wrinkles only"
     would smooth a fold-over out — or takes less than `MIN_GATHER` of rC away: a random stroke on
@@ -148,7 +150,7 @@ def crumple(world: SimWorld, rng: np.random.Generator, task: TaskName) -> list[S
     max_ridge = max(MAX_RIDGE[task], float(vertices[:, 2].max()))
     relative = mesh.top_coverage(vertices, tris, center, extent) / flat
     undone = 0
-    for _ in range(ATTEMPTS):
+    for _ in range(ATTEMPTS[task]):
         if len(strokes) == MAX_STROKES[task] or relative <= target or undone == GIVE_UP:
             break
         vertices = world.cloth_vertices()
