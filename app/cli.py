@@ -178,6 +178,33 @@ def _require_ray() -> None:
         raise ConfigError("--ray needs Ray: pip install 'mword-console[cluster]'") from None
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from .evaluation.collect import collect_sessions
+    from .evaluation.table_one import skipped_lines, write_table
+
+    roots = [Path(folder) for folder in args.sessions]
+    missing = [str(root) for root in roots if not root.is_dir()]
+    if missing:
+        raise ConfigError(f"{', '.join(missing)}: no such folder; give folders that hold sessions")
+    collected = collect_sessions(roots, source="session")
+    for line in skipped_lines(collected.skipped):
+        print(f"mword report: {line}", file=sys.stderr)
+    table, trials = write_table(collected, roots, Path(args.out))
+    print(table.read_text(encoding="utf-8"), end="")
+    print(
+        json.dumps(
+            {
+                "table": str(table),
+                "trials": str(trials),
+                "counted": len(collected.results),
+                "incomplete": len(collected.incomplete),
+                "skipped": len(collected.skipped),
+            }
+        )
+    )
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from .console import access_token
     from .replay import ReplayViewer, export_html
@@ -303,6 +330,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")
     p.set_defaults(handler=cmd_bench)
+
+    p = commands.add_parser(
+        "report", help="Table I from any sessions (sim or robot, console or bench), beside the thesis's"
+    )
+    p.add_argument("sessions", nargs="+", metavar="SESSIONS_DIR", help="folders searched for sessions")
+    p.add_argument("--out", default="out/report", metavar="DIR", help="where table1.md and trials.csv go")
+    p.set_defaults(handler=cmd_report)
 
     p = commands.add_parser(
         "replay", help="scrub through saved sessions side by side, or export them to HTML"

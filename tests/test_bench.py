@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def record_human_sessions(root: Path) -> None:
-    """One real human session (easy, seed 0, one push), a copy of it cut to 0 steps, and garbage."""
+    """One real human session (easy, seed 0, one push, then Done), a copy of it cut to 0 steps, one
+    cut off before its outcome (incomplete), and garbage."""
     with open_sim_rig() as rig:
         engine = TrialEngine(rig, sessions_root=root)
         try:
@@ -37,8 +38,14 @@ def record_human_sessions(root: Path) -> None:
             engine.execute(
                 PixelAction.from_clicks(result.operation_point, result.stretch_end, engine.config.stretch_px)
             )
+            engine.stop_trial(StopCode.OPERATOR, "the participant pressed Done")
         finally:
             engine.close()
+    cut = root / "human-cut-off"
+    shutil.copytree(trial.folder, cut)
+    header = json.loads((cut / "session.json").read_text())
+    del header["outcome"]
+    (cut / "session.json").write_text(json.dumps(header))
     empty = root / "human-empty"
     shutil.copytree(trial.folder, empty)
     steps = (empty / "steps.jsonl").read_text().splitlines()
@@ -71,7 +78,7 @@ def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the
     assert main(bench(out, humans, "--seeds", "0-1")) == 0
     run = capsys.readouterr()
     files = json.loads(run.out.strip().splitlines()[-1])
-    assert (files["trials"], files["failed"], files["skipped"]) == (5, 0, 2)  # 2 policies × 2 seeds + 1 human
+    assert (files["trials"], files["failed"], files["skipped"]) == (5, 0, 3)  # 2 policies × 2 seeds + 1 human
     assert "bench: 100%" in run.err and "mean rC: mword" in run.err  # the progress bar
 
     first = (out / "results.csv").read_text()
@@ -97,6 +104,7 @@ def test_a_short_bench_writes_the_files_joins_humans_and_a_rerun_only_redoes_the
         "| easy | mword − random | 2 |",
         "| easy | mword − human | 1 |",
         "human-empty: 0 steps: nobody acted",
+        "human-cut-off: incomplete (closed: ended without an outcome",
         "broken: ",
         "not valid JSON",
     ]:

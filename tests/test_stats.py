@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from app.evaluation.analysis import compare, human_pairs
+from app.evaluation.analysis import compare, human_pairs, pair_arms
 from app.evaluation.report import BenchReport, FailedTrial, Skipped, write_reports
 from app.evaluation.results import TrialResult
 from app.evaluation.stats import mean_ci, paired_difference, success_rate, time_to_criterion
@@ -15,7 +15,17 @@ from app.records import Stop, StopCode
 REFERENCE = 0.33
 
 
-def trial(policy, task, seed, rc_per_step, source="bench", stop=StopCode.STEP_LIMIT, pair=None, session=None):
+def trial(
+    policy,
+    task,
+    seed,
+    rc_per_step,
+    source="bench",
+    stop=StopCode.STEP_LIMIT,
+    pair=None,
+    session=None,
+    **labels,
+):
     coverages = tuple(REFERENCE * rc for rc in rc_per_step)
     reached = next((k for k, rc in enumerate(rc_per_step) if rc > 0.99), None)
     return TrialResult(
@@ -35,6 +45,7 @@ def trial(policy, task, seed, rc_per_step, source="bench", stop=StopCode.STEP_LI
         pair_arm=None if pair is None else 1,
         session=session or f"/s/{source}-{policy}-{task}-{seed}",
         coverages=coverages,
+        **labels,
     )
 
 
@@ -150,7 +161,7 @@ def test_markdown_numbers_are_the_csvs_and_verdicts_follow_the_truth(tmp_path):
     assert (tmp_path / "coverage.png").stat().st_size > 10_000
 
 
-def test_a_human_arm_pairs_through_its_side_by_side_pair_first_then_the_latest_session():
+def test_every_human_trial_pairs_side_by_side_first_then_from_the_same_start_and_no_repeat_overwrites():
     bench = [trial("mword", "easy", s, [0.7, 0.9]) for s in (0, 1, 2)]
     humans = [
         trial("human", "easy", 0, [0.7, 0.8], source="console", pair="p1", session="/c/2026-01-human"),
@@ -159,13 +170,46 @@ def test_a_human_arm_pairs_through_its_side_by_side_pair_first_then_the_latest_s
         trial("human", "easy", 1, [0.7, 0.95], source="console", session="/c/2026-02-h1"),
     ]
     pairs = human_pairs(bench + humans, "mword", "easy")
-    assert sorted(pairs) == [0, 1]
-    assert pairs[0][0].source == "console"  # the console's own mWORD arm, not the bench trial
-    assert pairs[1][1].session == "/c/2026-02-h1"  # the latest human session on seed 1
+    assert [(p.session, h.session) for p, h in pairs] == [  # in the human sessions' order
+        ("/s/bench-mword-easy-1", "/c/2026-01-h1"),  # both repeats of seed 1 count
+        ("/c/2026-01-mword", "/c/2026-01-human"),  # the console's own mWORD arm, not the bench trial
+        ("/s/bench-mword-easy-1", "/c/2026-02-h1"),
+    ]
     comparison = compare(bench + humans, "mword", "human", "easy")
-    assert comparison is not None and comparison.difference.difference.mean == pytest.approx(
-        (0.05 - 0.05) / 2
-    )
+    assert comparison is not None and comparison.seeds == (1, 0, 1)
+    assert comparison.difference.difference.mean == pytest.approx((0.05 + 0.15 - 0.05) / 3)
+
+
+def test_on_hardware_a_human_pairs_only_with_the_same_cloth_and_replicate_and_its_participant_first():
+    def robot(policy, cloth, replicate, rc, participant=None):
+        name = f"/r/{policy}-{cloth}-{replicate}-{participant}"
+        return trial(
+            policy,
+            "easy",
+            None,
+            [0.7, rc],
+            "console",
+            session=name,
+            cloth=cloth,
+            replicate=replicate,
+            participant=participant,
+        )
+
+    mword = [
+        robot("mword", "towel", 1, 0.9, "A"),
+        robot("mword", "towel", 1, 0.8, "B"),
+        robot("mword", "towel", 2, 0.85),
+    ]
+    humans = [
+        robot("human", "towel", 1, 0.95, "B"),
+        robot("human", "towel", 3, 0.9, "B"),
+        robot("human", "denim", 1, 0.9),
+    ]
+    pairs = pair_arms(humans, mword)
+    assert [(p.session, h.session) for p, h in pairs] == [("/r/mword-towel-1-B", "/r/human-towel-1-B")]
+    assert {r.setting for r in humans} == {"easy · cloth towel", "easy · cloth denim"}
+    sim = trial("human", "easy", 4, [0.7, 0.9], replicate=2)
+    assert pair_arms([sim], [trial("mword", "easy", 4, [0.7, 0.8])])  # a seeded state has no replicate
 
 
 def test_the_report_does_not_depend_on_the_order_trials_finished_in(tmp_path):

@@ -1,17 +1,16 @@
 """From trial results to the bench's findings: a summary per method and task, and paired comparisons.
 
 The unit of pairing is the seed: every bench policy starts from the identical initial state for a
-task and seed, so a − b is measured seed by seed. A human arm pairs with a policy through a
-side-by-side pair recorded in the console when there is one (both arms on the same state there),
-else with the bench's trial on the human session's task and seed.
+task and seed, so a − b is measured seed by seed. Every human trial pairs with a policy's (see
+`pair_arms`): through a side-by-side pair recorded in the console when there is one (both arms on
+the same state there), else with a trial from the same start — the same task and seed in sim, the
+same task, cloth and replicate on hardware.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
 
 from ..policies import HUMAN
 from .results import TrialResult
@@ -32,10 +31,12 @@ SIGNIFICANCE = 0.05
 
 
 def method_label(result: TrialResult) -> str:
-    """How a result's method is named in the tables: console arms other than the human are marked."""
+    """How a result's arm is named in the tables: its condition (`human`, `human-assisted`, ...)
+    where one was recorded, else its policy; console arms other than the human's are marked."""
+    name = result.condition or result.policy
     if result.source == "console" and result.policy != HUMAN:
-        return f"{result.policy} (console)"
-    return result.policy
+        return f"{name} (console)"
+    return name
 
 
 @dataclass(frozen=True)
@@ -43,8 +44,8 @@ class CellSummary:
     method: str
     task: str
     n: int
-    steps: float  # mean steps taken (the thesis's column; read with the censored median beside it)
-    final_coverage: float  # mean
+    steps: Estimate  # steps taken (the thesis's column; read with the censored median beside it)
+    final_coverage: Estimate
     relative_coverage: Estimate
     success: Proportion
     normalized_improvement: Estimate
@@ -55,19 +56,20 @@ class CellSummary:
 def trial_order(result: TrialResult) -> tuple[int, str]:
     """Seed order: the bootstrap resamples by position, so the order trials finished in (which differs
     between worker processes and Ray) must not reach it."""
-    return result.seed, result.session
+    return (-1 if result.seed is None else result.seed), result.session
 
 
 def summarize(results: Sequence[TrialResult], method: str, task: str, budget: int) -> CellSummary | None:
-    rows = sorted((r for r in results if method_label(r) == method and r.task == task), key=trial_order)
+    """The trials of arm `method` on `task` (a `TrialResult.setting`: on hardware, task · cloth)."""
+    rows = sorted((r for r in results if method_label(r) == method and r.setting == task), key=trial_order)
     if not rows:
         return None
     return CellSummary(
         method=method,
         task=task,
         n=len(rows),
-        steps=float(np.mean([r.steps for r in rows])),
-        final_coverage=float(np.mean([r.final_coverage for r in rows])),
+        steps=mean_ci([r.steps for r in rows]),
+        final_coverage=mean_ci([r.final_coverage for r in rows]),
         relative_coverage=mean_ci([r.relative_coverage for r in rows]),
         success=success_rate(sum(r.reached_step is not None for r in rows), len(rows)),
         normalized_improvement=mean_ci(
@@ -83,7 +85,7 @@ class Comparison:
     a: str
     b: str
     task: str
-    seeds: tuple[int, ...]
+    seeds: tuple[int | None, ...]  # of the pairs, in order (a seed repeats when it was replicated)
     difference: PairedDifference  # of final relative coverage, a − b
 
     def verdict(self) -> str:
@@ -110,41 +112,69 @@ def format_p(p: float) -> str:
 
 
 def _bench(results: Sequence[TrialResult], policy: str, task: str) -> dict[int, TrialResult]:
-    return {r.seed: r for r in results if r.source == "bench" and r.policy == policy and r.task == task}
+    return {
+        r.seed: r
+        for r in results
+        if r.source == "bench" and r.policy == policy and r.task == task and r.seed is not None
+    }
 
 
-def human_pairs(
-    results: Sequence[TrialResult], policy: str, task: str
-) -> dict[int, tuple[TrialResult, TrialResult]]:
-    """(policy arm, human arm) per seed: a console side-by-side pair first, else the bench's trial
-    against the latest human session on that task and seed."""
-    humans = sorted((r for r in results if r.policy == HUMAN and r.task == task), key=lambda r: r.session)
-    by_pair = {(r.pair_id, r.policy): r for r in results if r.pair_id is not None and r.task == task}
-    bench = _bench(results, policy, task)
-    pairs: dict[int, tuple[TrialResult, TrialResult]] = {}
-    for human in humans:  # later sessions overwrite earlier ones of the same seed
-        partner = by_pair.get((human.pair_id, policy)) if human.pair_id is not None else None
+def _same_start(a: TrialResult, b: TrialResult) -> bool:
+    """Both trials began from the same state by the design: the same task and seed (sim) or cloth
+    (hardware), and the same replicate."""
+    return (a.task, a.seed, a.cloth, a.replicate) == (b.task, b.seed, b.cloth, b.replicate)
+
+
+def pair_arms(
+    humans: Sequence[TrialResult], partners: Sequence[TrialResult]
+) -> list[tuple[TrialResult, TrialResult]]:
+    """(partner, human) for every human trial that has a partner; every human trial counts (repeats
+    of a seed are each paired, none overwrites another). The partner is, in this order: the other
+    arm of its side-by-side pair (`pair_id`); a trial from the same start (`_same_start`); in sim,
+    any trial on the same task and seed (the seeded state does not depend on the replicate). Among
+    several, the same participant's, then a console arm's, then the first by session path."""
+    pairs = []
+    for human in sorted(humans, key=lambda r: r.session):
+        partner = None
+        if human.pair_id is not None:
+            partner = next((p for p in partners if p.pair_id == human.pair_id), None)
+        if partner is None:
+            candidates = [p for p in partners if _same_start(p, human)]
+            if not candidates and human.seed is not None:
+                candidates = [p for p in partners if (p.task, p.seed) == (human.task, human.seed)]
+            ranked = sorted(
+                candidates,
+                key=lambda p: (p.participant != human.participant, p.source != "console", p.session),
+            )
+            partner = ranked[0] if ranked else None
         if partner is not None:
-            pairs[human.seed] = (partner, human)
-        elif human.seed in bench and not (human.seed in pairs and pairs[human.seed][0].source == "console"):
-            pairs[human.seed] = (bench[human.seed], human)
+            pairs.append((partner, human))
     return pairs
 
 
+def human_pairs(
+    results: Sequence[TrialResult], policy: str, task: str, human: str = HUMAN
+) -> list[tuple[TrialResult, TrialResult]]:
+    """(policy arm, human arm) on `task` for every trial of the arm labelled `human` (see
+    `pair_arms`)."""
+    humans = [r for r in results if r.policy == HUMAN and method_label(r) == human and r.setting == task]
+    partners = [r for r in results if r.policy == policy and r.setting == task]
+    return pair_arms(humans, partners)
+
+
 def compare(results: Sequence[TrialResult], a: str, b: str, task: str) -> Comparison | None:
-    """a − b in final rC over the seeds where both were measured; b may be the human."""
+    """a − b in final rC over the units where both were measured; b may be a human arm."""
     if b == HUMAN:
         pairs = human_pairs(results, a, task)
     else:
         first, second = _bench(results, a, task), _bench(results, b, task)
-        pairs = {seed: (first[seed], second[seed]) for seed in first.keys() & second.keys()}
+        pairs = [(first[seed], second[seed]) for seed in sorted(first.keys() & second.keys())]
     if not pairs:
         return None
-    seeds = tuple(sorted(pairs))
     difference = paired_difference(
-        [pairs[s][0].relative_coverage for s in seeds], [pairs[s][1].relative_coverage for s in seeds]
+        [first.relative_coverage for first, _ in pairs], [second.relative_coverage for _, second in pairs]
     )
-    return Comparison(a, b, task, seeds, difference)
+    return Comparison(a, b, task, tuple(second.seed for _, second in pairs), difference)
 
 
 def comparisons(

@@ -20,7 +20,9 @@ from robot.tasks import TASKS
 
 from ..engine import StopRule
 from ..policies import HUMAN
+from ..records import SessionHeader
 from ..session import FRAMES, HEADER, STEPS, SessionError, load_session
+from .collect import collect_sessions
 from .report import BenchReport, FailedTrial, Skipped, write_reports
 from .results import TrialResult, is_complete, recorded_stop_rule, session_result
 from .runners import Outcome, Runner
@@ -158,37 +160,21 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
 
 def human_results(plan: BenchPlan) -> tuple[list[TrialResult], list[Skipped]]:
     """Console sessions that join the bench: human arms on its tasks and seeds, and the other arm of
-    any side-by-side pair they belong to. Unreadable or empty ones are listed with the reason."""
+    any side-by-side pair they belong to, read by `collect_sessions` (every repeat counts). Unreadable,
+    empty and incomplete ones are listed with the reason."""
     root = plan.human_root
     if root is None or not root.is_dir():
         return [], []
-    arms: list[TrialResult] = []
-    skipped: list[Skipped] = []
-    for header in sorted(root.glob(f"*/{HEADER}")):
-        folder = header.parent
-        try:
-            session = load_session(folder)
-        except SessionError as error:
-            skipped.append(Skipped(str(folder), str(error)))
-            continue
-        info = session.header
-        if info.task not in plan.tasks or info.seed not in plan.seeds:
-            continue
-        if info.policy != HUMAN and not info.pair_id:
-            continue  # a policy's console session outside any pair: the bench runs its own
-        outcome = session.outcome
-        actors = set((outcome.actors if outcome else None) or info.actors or [info.policy])
-        if len(actors) > 1:
-            skipped.append(Skipped(str(folder), f"mixed actors ({', '.join(sorted(actors))}): not one arm"))
-        elif len(session.steps) < 2:
-            skipped.append(Skipped(str(folder), "0 steps: nobody acted"))
-        else:
-            arms.append(
-                session_result(session, "console", plan.max_steps, plan.target, require_complete=False)
-            )
-    humans = [r for r in arms if r.policy == HUMAN]
+
+    def joins(header: SessionHeader) -> bool:
+        on_plan = header.task in plan.tasks and header.seed in plan.seeds
+        return on_plan and (header.policy == HUMAN or header.pair_id is not None)
+
+    collected = collect_sessions([root], "console", plan.max_steps, plan.target, joins)
+    humans = [r for r in collected.results if r.policy == HUMAN]
     pair_ids = {r.pair_id for r in humans if r.pair_id is not None}
-    return humans + [r for r in arms if r.policy != HUMAN and r.pair_id in pair_ids], skipped
+    partners = [r for r in collected.results if r.policy != HUMAN and r.pair_id in pair_ids]
+    return humans + partners, list(collected.listed())
 
 
 @dataclass(frozen=True)

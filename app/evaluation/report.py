@@ -135,16 +135,16 @@ def write_csv(report: BenchReport, path: Path) -> None:
     temporary.replace(path)
 
 
-def _num(value: float, digits: int = 3) -> str:
+def fmt_num(value: float, digits: int = 3) -> str:
     return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _ci(interval: Interval) -> str:
+def fmt_ci(interval: Interval) -> str:
     return "" if not math.isfinite(interval.low) else f" [{interval.low:.3f}, {interval.high:.3f}]"
 
 
-def _estimate(estimate: Estimate) -> str:
-    return _num(estimate.mean) + _ci(estimate.ci)
+def fmt_estimate(estimate: Estimate) -> str:
+    return fmt_num(estimate.mean) + fmt_ci(estimate.ci)
 
 
 def _cells(cell: CellSummary | None, budget: int) -> list[str]:
@@ -152,11 +152,11 @@ def _cells(cell: CellSummary | None, budget: int) -> list[str]:
         return ["–"] * 7
     ttc = cell.to_criterion
     return [
-        _num(cell.steps, 2),
-        _num(cell.final_coverage, 4),
-        _estimate(cell.relative_coverage),
-        f"{cell.success.successes}/{cell.success.n}{_ci(cell.success.ci)}",
-        _estimate(cell.normalized_improvement),
+        fmt_num(cell.steps.mean, 2),
+        fmt_num(cell.final_coverage.mean, 4),
+        fmt_estimate(cell.relative_coverage),
+        f"{cell.success.successes}/{cell.success.n}{fmt_ci(cell.success.ci)}",
+        fmt_estimate(cell.normalized_improvement),
         str(ttc.median) if ttc.median is not None else f"> {budget}",
         str(cell.refused),
     ]
@@ -250,7 +250,7 @@ def table_markdown(report: BenchReport) -> str:
 def _comparison_row(c: Comparison) -> str:
     d = c.difference
     return (
-        f"| {c.task} | {c.a} − {c.b} | {d.n} | {d.difference.mean:+.3f}{_ci(d.difference.ci)} | "
+        f"| {c.task} | {c.a} − {c.b} | {d.n} | {d.difference.mean:+.3f}{fmt_ci(d.difference.ci)} | "
         f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} |"
     )
 

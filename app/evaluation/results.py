@@ -16,13 +16,14 @@ from ..records import SessionHeader, Stop, StopCode
 from ..session import Session, SessionError, load_session
 
 DEFAULT_TARGET = THESIS_TARGET_RC
+FINISHED = frozenset({StopCode.FLAT, StopCode.STEP_LIMIT, StopCode.OPERATOR, StopCode.REFUSED})
 
 
 @dataclass(frozen=True)
 class TrialResult:
     policy: str
     task: str
-    seed: int
+    seed: int | None  # None on hardware, where `cloth` and `replicate` name the starting state
     steps: int
     reference_coverage: float
     initial_coverage: float
@@ -36,10 +37,29 @@ class TrialResult:
     pair_arm: int | None
     session: str
     coverages: tuple[float, ...]
+    # the trial's labels (app.records.TrialLabels): who acted, under which condition, on what
+    participant: str | None = None
+    condition: str | None = None
+    cloth: str | None = None
+    replicate: int | None = None
 
     @property
     def refused(self) -> bool:
         return self.stop.refused
+
+    @property
+    def finished(self) -> bool:
+        """The trial ended the way a trial of the actor ends: the stop rule, the person's Done, or
+        the policy having nothing to execute. An e-stop, a fault, a console closed or another trial
+        started mid-way leave a trial that says nothing about the actor."""
+        return self.stop.code in FINISHED
+
+    @property
+    def setting(self) -> str:
+        """What a table groups the trial under: the task, and on hardware the cloth it ran on."""
+        if self.seed is not None or self.cloth is None:
+            return self.task
+        return f"{self.task} · cloth {self.cloth}"
 
 
 def recorded_stop_rule(header: SessionHeader) -> tuple[float, int | None]:
@@ -69,7 +89,7 @@ def read_result(
     folder: Path,
     source: str,
     budget: int | None = None,
-    target: float = DEFAULT_TARGET,
+    target: float | None = None,
     require_complete: bool = True,
 ) -> TrialResult:
     """The result of the session in `folder` (see `session_result`)."""
@@ -80,19 +100,23 @@ def session_result(
     session: Session,
     source: str,
     budget: int | None = None,
-    target: float = DEFAULT_TARGET,
+    target: float | None = None,
     require_complete: bool = True,
 ) -> TrialResult:
-    """A session's result, scored over at most `budget` steps against the rC `target`.
+    """A session's result, scored over at most `budget` steps against the rC `target` (None: the
+    session's own recorded target).
 
-    Raises SessionError for an empty session, and (with `require_complete`) a torn one.
+    Raises SessionError for an empty session, one without a task, and (with `require_complete`) a
+    torn one.
     """
     folder = session.folder
     if not session.steps:
         raise SessionError(f"{folder}: no steps recorded")
     header = session.header
-    if header.task is None or header.seed is None:
-        raise SessionError(f"{folder}: no task and seed recorded, so it pairs with no bench trial")
+    if header.task is None:
+        raise SessionError(f"{folder}: no task recorded, so it belongs in no table row")
+    if target is None:
+        target = recorded_stop_rule(header)[0]
     stop = session.outcome.stop if session.outcome is not None else derived_stop(session)
     if stop is None:
         if require_complete:
@@ -122,4 +146,8 @@ def session_result(
         pair_arm=header.pair_arm,
         session=str(folder),
         coverages=coverages,
+        participant=header.participant,
+        condition=header.condition,
+        cloth=header.cloth,
+        replicate=header.replicate,
     )
