@@ -205,6 +205,27 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_study_plan(args: argparse.Namespace) -> int:
+    from .study import StudyDesign, write_plan
+
+    design = StudyDesign.parse(args.participants, args.tasks, args.seeds, args.arms, args.repeats)
+    plan = design.plan()
+    out = Path(args.out)
+    write_plan(plan, out)
+    first = {p: next(t.arm for t in plan.trials if t.participant == p) for p in plan.participants}
+    print(
+        json.dumps(
+            {
+                "plan": str(out),
+                "trials": len(plan.trials),
+                "participants": len(plan.participants),
+                "first_arm": first,
+            }
+        )
+    )
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from .console import access_token
     from .replay import ReplayViewer, export_html
@@ -337,6 +358,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("sessions", nargs="+", metavar="SESSIONS_DIR", help="folders searched for sessions")
     p.add_argument("--out", default="out/report", metavar="DIR", help="where table1.md and trials.csv go")
     p.set_defaults(handler=cmd_report)
+
+    study = commands.add_parser("study", help="plan a counterbalanced human vs policy study")
+    study_commands = study.add_subparsers(dest="study_command", required=True, metavar="STUDY_COMMAND")
+    p = study_commands.add_parser(
+        "plan",
+        help="every participant × task × seed × arm, each arm first equally often (Latin square, ABBA)",
+    )
+    p.add_argument("--participants", required=True, metavar="A,B,C,D", help="participant labels")
+    p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
+    p.add_argument("--seeds", required=True, help="range 1000-1001 or list 1000,1001 (evaluation seeds)")
+    p.add_argument(
+        "--arms", default="human,mword", help="human, human-assisted and/or policies (default human,mword)"
+    )
+    p.add_argument("--repeats", type=int, default=1, metavar="R", help="replicates per task and seed")
+    p.add_argument("--out", default="study.json", metavar="FILE", help="the plan (default study.json)")
+    p.set_defaults(handler=cmd_study_plan)
 
     p = commands.add_parser(
         "replay", help="scrub through saved sessions side by side, or export them to HTML"
