@@ -99,6 +99,7 @@ class TrialState:
     seed: int | None
     folder: Path
     config: TrialConfig
+    labels: TrialLabels = TrialLabels()
     coverages: list[float] = field(default_factory=list)
     actors: list[str] = field(default_factory=list)
     stop: Stop | None = None
@@ -121,6 +122,7 @@ class TrialSnapshot:
     relative: tuple[float, ...]  # rC per step (0 where no reference was captured)
     actors: tuple[str, ...]
     stop: Stop | None
+    labels: TrialLabels = TrialLabels()
 
     @property
     def steps(self) -> int:
@@ -262,6 +264,7 @@ class TrialEngine:
                     tuple(self.relative(c) or 0.0 for c in trial.coverages),
                     tuple(trial.actors),
                     trial.stop,
+                    trial.labels,
                 )
             return EngineSnapshot(view, self.config, self.reference_coverage, self.gate.what, self.last)
 
@@ -353,7 +356,7 @@ class TrialEngine:
                 **msgspec.structs.asdict(labels),
             )
             writer = SessionWriter(folder, header)
-            trial = TrialState(policy, task, seed, folder, config)
+            trial = TrialState(policy, task, seed, folder, config, labels)
             try:
                 with self._state_lock:
                     self.trial, self._writer = trial, writer
@@ -373,6 +376,7 @@ class TrialEngine:
         world: Push | None,
         report: PushReport | None,
         fault: str | None = None,
+        think_s: float | None = None,
     ) -> StepRecord:
         """Write one step (all-or-nothing, `SessionWriter`), then apply the stop rule. Raises
         RecordError when the step could not be written: nothing of it is on disk."""
@@ -401,6 +405,7 @@ class TrialEngine:
             mword=mword_summary(observation.result),
             frame=frame,
             frame_error=frame_error,
+            think_s=think_s,
         )
         try:
             writer.append_step(record)
@@ -438,8 +443,11 @@ class TrialEngine:
             raise ActionError(f"no proposal: {observation.problem}")
         return policy.decide(observation)
 
-    def execute(self, action: PixelAction, ticket: Ticket | None = None) -> StepRecord:
-        """Send one action to the robot and record the step. Raises ActionError, EngineBusy,
+    def execute(
+        self, action: PixelAction, ticket: Ticket | None = None, think_s: float | None = None
+    ) -> StepRecord:
+        """Send one action to the robot and record the step (`think_s`: the seconds the person who
+        pressed Execute had the step's frame in front of them). Raises ActionError, EngineBusy,
         robot.protocols.TargetRefused (nothing moved, nothing recorded), RobotFault (the step is
         recorded with the fault and the trial stopped before the error is raised) or RecordError
         (the push happened but could not be recorded: the trial is stopped)."""
@@ -466,9 +474,9 @@ class TrialEngine:
             try:
                 report = self.rig.robot.push(world)
             except RobotFault as fault:
-                self._record_after_push(self.observe(), started, action, world, None, str(fault))
+                self._record_after_push(self.observe(), started, action, world, None, str(fault), think_s)
                 raise
-            return self._record_after_push(self.observe(), started, action, world, report)
+            return self._record_after_push(self.observe(), started, action, world, report, None, think_s)
 
     def _record_after_push(
         self,
@@ -478,11 +486,12 @@ class TrialEngine:
         world: Push,
         report: PushReport | None,
         fault: str | None = None,
+        think_s: float | None = None,
     ) -> StepRecord:
         """The robot has moved: a step that cannot be written stops the trial (no more motion while
         nothing can be recorded) and says exactly what happened."""
         try:
-            return self._record(observation, started, action, world, report, fault)
+            return self._record(observation, started, action, world, report, fault, think_s)
         except RecordError as error:
             if self.trial is not None and self.trial.stop is not None:
                 raise  # the step is on record; what failed after it has stopped the trial already

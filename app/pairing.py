@@ -8,11 +8,12 @@ operator re-creates the cloth between arms, and the flat reference captured once
 from __future__ import annotations
 
 import secrets
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .actions import ActionError
 from .engine import Ticket, TrialConfig, TrialEngine
-from .records import Stop
+from .records import Stop, TrialLabels
 
 
 @dataclass
@@ -53,8 +54,14 @@ class TrialPair:
         )
         self.running = None
 
-    def next_arm(self, config: TrialConfig | None = None, ticket: Ticket | None = None) -> str | None:
-        """End the running arm (if any) and start the next one with `config`; None when both are done."""
+    def next_arm(
+        self,
+        config: TrialConfig | None = None,
+        ticket: Ticket | None = None,
+        labels: Callable[[str], TrialLabels] = lambda actor: TrialLabels(),
+    ) -> str | None:
+        """End the running arm (if any) and start the next one with `config` and `labels(actor)`;
+        None when both are done."""
         self._collect()
         index = len(self.arms)
         if index >= len(self.actors):
@@ -66,6 +73,7 @@ class TrialPair:
             pair_id=self.pair_id,
             pair_arm=index + 1,
             config=config,
+            labels=labels(self.actors[index]),
             ticket=ticket,
         )
         self.running = index

@@ -115,7 +115,8 @@ class StepRecord(msgspec.Struct, frozen=True):
     """One line of steps.jsonl. Step 0 is the initial observation (`policy` "observation", no action).
 
     `policy` is who acted (a trial may switch actor); `estopped` marks a push the e-stop interrupted;
-    `fault` the robot's message when motion failed; `problem` why the frame had no analysis.
+    `fault` the robot's message when motion failed; `problem` why the frame had no analysis;
+    `think_s` the seconds from the step's frame being shown to Execute (None: no person pressed it).
     """
 
     step: Count
@@ -133,6 +134,7 @@ class StepRecord(msgspec.Struct, frozen=True):
     mword: MwordSummary | None = None
     frame: str | None = None
     frame_error: str | None = None
+    think_s: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
 
     @property
     def pixels(self) -> tuple[Pixel, Pixel] | None:

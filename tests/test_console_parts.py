@@ -62,6 +62,14 @@ def test_the_stop_reason_is_one_short_line():
     assert len(stopped) == 1 and len(stopped[0]) < 60
 
 
+def test_the_banner_and_strip_name_the_participant_instead_of_the_client():
+    named = facts(controller_name="participant B")
+    assert "You are participant B" in strip(named) and "client" not in strip(named)
+    assert "Observing — participant B has control" in banner(facts(viewer=2, controller_name="participant B"))
+    assert "You are client 2" in strip(facts(viewer=2, controller_name="participant B"))
+    assert "Blind arm" in strip(facts(blind=True))
+
+
 def test_the_banner_says_who_has_control_and_the_estop_comes_first():
     assert "You have control" in banner(facts())
     assert "Observing — client 1 has control" in banner(facts(viewer=2))
@@ -81,6 +89,10 @@ def test_the_banner_says_who_has_control_and_the_estop_comes_first():
         ("task", "medium"),
         ("actor", "robot"),
         ("target_rc", "0.9"),
+        ("participant", "<b>B</b>"),
+        ("cloth", 3),
+        ("assisted", "yes"),
+        ("replicate", 0),
     ],
 )
 def test_settings_refuse_bad_values_and_keep_the_old_one(name, value):

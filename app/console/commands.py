@@ -37,6 +37,14 @@ class PageCommands(Protocol):
 
     def cancel_clicks(self, event: Any) -> None: ...
 
+    def done(self, event: Any) -> None:
+        """The person ends the running trial (stop code `operator`)."""
+        ...
+
+    def layer_switched(self, event: Any) -> None:
+        """An overlay checkbox changed: refused (and reverted) while a blind arm runs."""
+        ...
+
     def capture(self, event: Any) -> None: ...
 
     def set_auto(self, event: Any) -> None: ...
@@ -70,6 +78,9 @@ class ConsoleSnapshot:
     robot_state: str
     estopped: bool
     messages: dict[int, str]
+    controller_name: str | None = None  # "participant B" where the controller gave one
+    blind: bool = False  # a blind human arm: no mWORD layer on any page
+    study: str | None = None  # the study trial being walked, as one line
 
     @property
     def plan(self) -> PixelAction | None:

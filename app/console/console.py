@@ -30,7 +30,7 @@ from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
 from .settings import TrialSettings
-from .trial_ops import ConsoleState, TrialOps
+from .trial_ops import ConsoleState, TrialOps, blind
 from .view import ImageLayout
 from .worker import Worker
 
@@ -71,6 +71,7 @@ class Console:
         intrinsics = self.live.intrinsics
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
+        self.participant_client: int | None = None  # the page that typed the participant's label
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
         self.clicks = HumanClicks(
@@ -127,13 +128,22 @@ class Console:
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
         return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
 
+    def who(self, client_id: int | None) -> str:
+        """How messages name a page: its participant where the controller gave one."""
+        participant = self.state.settings.participant
+        if participant and client_id is not None and client_id == self.participant_client:
+            return f"participant {participant}"
+        return f"client {client_id}"
+
     def snapshot(self) -> ConsoleSnapshot:
         """The state every page renders, taken at once under the console's lock."""
         with self.lock:
             state, pair = self.state, self.state.pair
             finished = pair is not None and bool(pair.arms)
+            engine = self.engine.snapshot()
+            controller = self.control.holder
             return ConsoleSnapshot(
-                engine=self.engine.snapshot(),
+                engine=engine,
                 settings=state.settings.values(),
                 actor=state.settings.actor,
                 pending=state.pending,
@@ -149,6 +159,10 @@ class Console:
                 robot_state=self.rig.robot.state(),
                 estopped=self.ops.estopped,
                 messages=dict(self.messages),
+                controller_name=None
+                if controller is None or controller != self.participant_client
+                else self.who(controller),
+                blind=blind(engine.trial, state.settings),
             )
 
     # --- control ----------------------------------------------------------------------------
@@ -182,28 +196,31 @@ class Console:
         self.messages.pop(client.client_id, None)
         if self.control.holds(client.client_id):
             self.control.lose(client.client_id, "the page disconnected or stopped answering")
-            self.broadcast("Control", f"client {client.client_id} disconnected: nobody has control", "yellow")
+            who = self.who(client.client_id)
+            self.broadcast("Control", f"{who} disconnected: nobody has control", "yellow")
         self.refresh()
 
     def estop(self, event: Any) -> None:
         self.rig.robot.stop()
         self.control.interrupt("e-stop")
         self._robot_seen = (True, self._robot_seen[1])
-        self.broadcast("E-STOP", f"client {event.client_id} pressed the e-stop: the robot is stopped", "red")
+        self.broadcast(
+            "E-STOP", f"{self.who(event.client_id)} pressed the e-stop: the robot is stopped", "red"
+        )
 
     def release_estop(self, event: Any) -> None:
         self.rig.robot.reset_stop()
-        self.broadcast("E-stop released", f"client {event.client_id} released the e-stop", "green")
+        self.broadcast("E-stop released", f"{self.who(event.client_id)} released the e-stop", "green")
 
     def take_control(self, event: Any) -> None:
         self.control.take(event.client_id)
-        self.broadcast("Control", f"client {event.client_id} has control", "green")
+        self.broadcast("Control", f"{self.who(event.client_id)} has control", "green")
 
     def release_control(self, event: Any) -> None:
         self.control.lose(event.client_id, "released")
         with self.lock:
             self.state.clear_clicks()
-        self.broadcast("Control", f"client {event.client_id} released control", "blue")
+        self.broadcast("Control", f"{self.who(event.client_id)} released control", "blue")
 
     # --- requests that move the robot: claimed here, in the callback ------------------------
     def _not_estopped(self) -> None:
@@ -212,14 +229,26 @@ class Console:
 
     def start_trial(self, event: Any) -> None:
         self._not_estopped()
+        shown = self.pages.layers_on(event.client_id)
         self.worker.submit(
-            "building the task" if self.ops.sim else "starting the trial", self.ops.start, event.client
+            "building the task" if self.ops.sim else "starting the trial",
+            lambda ticket: self.ops.start(ticket, shown),
+            event.client,
         )
 
     def execute(self, event: Any) -> None:
         self._not_estopped()
         plan = self.ops.plan_for_execute()
-        self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket), event.client)
+        think_s = self.ops.think_time()
+        self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket, think_s), event.client)
+
+    def done(self, event: Any) -> None:
+        who = self.who(event.client_id)
+        self.worker.submit("ending the trial", lambda ticket: self.ops.done(who), event.client)
+
+    def layer_switched(self, event: Any) -> None:
+        if event.target.value and self.snapshot().blind:
+            raise ActionError("this is a blind arm: mWORD's layers stay off until it ends")
 
     def click(self, event: Any) -> None:
         self.clicks.on_click(event)
@@ -234,6 +263,8 @@ class Console:
             self.state.settings.set(name, event.target.value, self.actors)
             if name == "actor":
                 self.state.clear_clicks()
+            if name == "participant":
+                self.participant_client = event.client_id
         if name == "actor":
             self.ops.update_proposal()
 
@@ -261,8 +292,9 @@ class Console:
 
     def pair_next(self, event: Any, order: str) -> None:
         self._not_estopped()
+        shown = self.pages.layers_on(event.client_id)
         self.worker.submit(
-            "starting the next arm", lambda ticket: self.ops.pair_next(order, ticket), event.client
+            "starting the next arm", lambda ticket: self.ops.pair_next(order, ticket, shown), event.client
         )
 
     def capture(self, event: Any) -> None:

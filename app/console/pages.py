@@ -38,6 +38,7 @@ class Page:
     pair_table: Any
     last_image: np.ndarray | None = None  # the frame last sent, and what was drawn on it
     last_marks: tuple = ()
+    saved_layers: dict[str, bool] | None = None  # the page's own layer choice, kept over a blind arm
 
 
 def stage_of(snap: ConsoleSnapshot) -> str:
@@ -89,6 +90,7 @@ class Pages:
         panel.release.on_click(guard(do.release_control))
         panel.start.on_click(guard(do.start_trial))
         panel.execute.on_click(guard(do.execute))
+        panel.done.on_click(guard(do.done))
         panel.enter.on_trigger(guard(do.execute))
         panel.cancel.on_click(guard(do.cancel_clicks))
         panel.escape.on_trigger(guard(do.cancel_clicks))
@@ -97,8 +99,8 @@ class Pages:
         button.on_click(guard(lambda e: do.pair_next(e, str(order.value))))
         for name in SETTINGS:
             panel.inputs[name].on_update(guard(*self._setting_handlers(panel, name)))
-        for box in panel.layers.values():
-            box.on_update(lambda _: None)  # read per frame: the page's own view
+        for box in panel.layers.values():  # read per frame: the page's own view, off in a blind arm
+            box.on_update(guard(do.layer_switched, needs_control=False, revert=self._layer_off))
         panel.reset_view.on_click(lambda event: fit(client, self.layout))
         image.on_click(do.click)
         keep_flat(client, self.layout)
@@ -116,6 +118,34 @@ class Pages:
             panel.revert(name, self.snapshot().settings[name])
 
         return edit, True, revert
+
+    @staticmethod
+    def _layer_off(event: Any) -> None:
+        event.target.value = False
+
+    def layers_on(self, client_id: int | None) -> list[str]:
+        """The overlay layers a page has chosen (what its operator sees of mWORD once a blind arm,
+        if one is on now, has ended)."""
+        with self._lock:
+            page = self.pages.get(client_id) if client_id is not None else None
+        if page is None:
+            return []
+        chosen = page.saved_layers or {name: bool(box.value) for name, box in page.panel.layers.items()}
+        return [name for name, on in chosen.items() if on]
+
+    def _keep_blind(self, page: Page, blind: bool) -> None:
+        """Switch a page's layers off for a blind arm and give them back after it."""
+        boxes = page.panel.layers
+        if blind and page.saved_layers is None:
+            page.saved_layers = {name: bool(box.value) for name, box in boxes.items()}
+            for box in boxes.values():
+                if box.value:
+                    box.value = False  # type: ignore[misc]  # viser's stub marks it read-only; it is not
+        elif not blind and page.saved_layers is not None:
+            for name, value in page.saved_layers.items():
+                if boxes[name].value != value:
+                    boxes[name].value = value  # type: ignore[misc]
+            page.saved_layers = None
 
     def drop(self, client_id: int) -> None:
         with self._lock:
@@ -140,6 +170,9 @@ class Pages:
             estop=snap.estopped,
             stage=stage_of(snap),
             message=snap.messages.get(viewer),
+            controller_name=snap.controller_name,
+            study=snap.study,
+            blind=snap.blind,
         )
         # viser renders markdown's raw HTML unsanitised: messages (which may quote client input) are escaped
         text = status.strip(facts) + (
@@ -160,6 +193,8 @@ class Pages:
             and snap.plan is not None
             and trial is not None
             and trial.stop is None,
+            can_finish=busy is None and trial is not None and trial.stop is None,
+            blind=snap.blind,
         )
 
     def refresh(self) -> None:
@@ -174,6 +209,7 @@ class Pages:
             max_steps, target = snap.settings["max_steps"], snap.settings["target_rc"]
             data = ClientPanel.series_data(current, max_steps, target, snap.pair_arms)
             for page in pages:
+                self._keep_blind(page, snap.blind)
                 page.panel.show(self._view(page, snap))
                 page.panel.plot_data(data)
                 if snap.pair_table is not None:
@@ -186,8 +222,10 @@ class Pages:
         return Marks(observation, snap.actor, snap.pending, snap.second, snap.planned, proposal)
 
     def send_frame(self, image: np.ndarray) -> int:
-        """Compose and send the frame to every page whose picture changed; returns pages sent."""
-        marks = self.marks(self.snapshot())
+        """Compose and send the frame to every page whose picture changed; returns pages sent. In a
+        blind arm no mWORD layer is drawn, whatever a page's boxes say (a page cannot ask for one)."""
+        snap = self.snapshot()
+        marks = self.marks(snap)
         with self._lock:
             pages = list(self.pages.values())
         composed: dict[tuple, np.ndarray] = {}
@@ -201,7 +239,7 @@ class Pages:
             marks.proposal,
         )
         for page in pages:
-            flags = {name: bool(box.value) for name, box in page.panel.layers.items()}
+            flags = {name: bool(box.value) and not snap.blind for name, box in page.panel.layers.items()}
             key = (*drawn, tuple(flags.items()))
             if page.last_image is image and page.last_marks == key:
                 continue

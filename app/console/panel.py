@@ -18,7 +18,18 @@ from robot.tasks import TASKS
 
 from .settings import TrialSettings
 
-SETTINGS = ("actor", "task", "seed", "stretch_px", "max_steps", "target_rc")
+SETTINGS = (
+    "actor",
+    "task",
+    "seed",
+    "stretch_px",
+    "max_steps",
+    "target_rc",
+    "participant",
+    "assisted",
+    "cloth",
+    "replicate",
+)
 LAYERS = (
     ("heatmap", "Heatmap"),
     ("arrows", "Per-block arrows"),
@@ -43,6 +54,8 @@ class PanelView:
     busy: bool
     estop: bool
     can_execute: bool
+    can_finish: bool = False  # a trial is running and nothing moves: Done may end it
+    blind: bool = False  # a blind human arm: the overlay boxes are off and locked
 
 
 def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
@@ -89,7 +102,10 @@ class ClientPanel:
         with gui.add_folder("Trial"):
             self.inputs: dict[str, Any] = {
                 "actor": gui.add_dropdown("Actor", actors, initial_value=settings.actor),
-                "task": gui.add_dropdown("Task", TASKS, initial_value=settings.task, visible=sim),
+                "participant": gui.add_text(
+                    "Participant", settings.participant, hint="Who acts; recorded and named on every page"
+                ),
+                "task": gui.add_dropdown("Task", TASKS, initial_value=settings.task),
                 "seed": gui.add_number("Seed", settings.seed, min=0, step=1, visible=sim),
                 "stretch_px": gui.add_number(
                     "Stretch (px)",
@@ -101,10 +117,27 @@ class ClientPanel:
                 ),
                 "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
                 "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
+                "assisted": gui.add_checkbox(
+                    "Human sees mWORD (assisted)",
+                    settings.assisted,
+                    hint="Off: a human arm is blind (camera image and own clicks only), as in the thesis",
+                ),
+                "cloth": gui.add_text(
+                    "Cloth", settings.cloth, visible=not sim, hint="Label of the cloth used"
+                ),
+                "replicate": gui.add_number(
+                    "Replicate",
+                    settings.replicate,
+                    min=1,
+                    step=1,
+                    visible=not sim,
+                    hint="Run number on this cloth",
+                ),
             }
             self.capture = gui.add_button("Capture flat reference", visible=not sim)
             self.start = gui.add_button("Start trial (reset / crumple)", color="blue")
             self.execute = gui.add_button("Execute", color="green")
+            self.done = gui.add_button("Done (end this trial)", color="teal")
             self.cancel = gui.add_button("Cancel clicks", color="gray")
             self.auto = gui.add_checkbox("Auto-run policy", False)
             gui.add_markdown(SHORTCUTS)
@@ -158,6 +191,9 @@ class ClientPanel:
         self.update(self.start, "disabled", observer or view.busy or view.estop)
         self.update(self.capture, "disabled", observer or view.busy or view.estop)
         self.update(self.execute, "disabled", observer or not view.can_execute)
+        self.update(self.done, "disabled", observer or not view.can_finish)
+        for box in self.layers.values():
+            self.update(box, "disabled", view.blind)
         self.update(self.cancel, "disabled", observer or view.busy)
         self.update(self.take, "disabled", view.someone_controls)
         self.update(self.release, "disabled", observer)

@@ -14,17 +14,26 @@ from typing import Any
 
 from robot.tasks import TASKS
 
+from ..study import LABEL
 from .control import BadMessage
 
 
 @dataclass
 class TrialSettings:
+    """`participant` names who acts (recorded, and named on every page instead of "client N");
+    `assisted` lets a human see mWORD's layers (the `human-assisted` condition; a human is blind
+    otherwise); `cloth` and `replicate` label a trial on hardware, where no seed names the state."""
+
     actor: str
     task: str
     seed: int
     stretch_px: float
     max_steps: int
     target_rc: float
+    participant: str = ""
+    assisted: bool = False
+    cloth: str = ""
+    replicate: int = 1
 
     def set(self, name: str, value: Any, actors: tuple[str, ...]) -> None:
         """Validate one edit and commit it; raises BadMessage naming the field."""
@@ -39,10 +48,21 @@ LIMITS = {
     "stretch_px": (10.0, 400.0),
     "max_steps": (1, 10_000),
     "target_rc": (0.5, 1.0),
+    "replicate": (1, 10_000),
 }
 
 
 def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
+    if name in ("participant", "cloth"):
+        if not isinstance(value, str) or (value.strip() and not LABEL.fullmatch(value.strip())):
+            raise BadMessage(
+                f"{name} must be a label (letters, digits, '_', '.', '-', at most 32), not {value!r}"
+            )
+        return value.strip()
+    if name == "assisted":
+        if not isinstance(value, bool):
+            raise BadMessage(f"assisted must be true or false, not {value!r}")
+        return value
     if name in ("actor", "task"):
         options = actors if name == "actor" else TASKS
         if not isinstance(value, str) or value not in options:
@@ -53,7 +73,7 @@ def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
     low, high = LIMITS[name]
     if not low <= value <= high:
         raise BadMessage(f"{name} must be between {low} and {high}, not {value}")
-    if name in ("seed", "max_steps"):
+    if name in ("seed", "max_steps", "replicate"):
         if value != int(value):
             raise BadMessage(f"{name} must be a whole number, not {value}")
         return int(value)

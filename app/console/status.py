@@ -14,7 +14,8 @@ HINTS = {
     "start": "Press **Start trial** to reset the cloth and record step 0.",
     "first": "**1.** Click the operation point on the cloth.",
     "second": "**2.** Click the direction to push (the length is the stretch distance). Esc cancels.",
-    "ready": "**3.** Press **Execute** (Enter) to push — or click again to re-plan. Esc cancels.",
+    "ready": "**3.** Press **Execute** (Enter) to push — or click again to re-plan. Esc cancels. "
+    "**Done** ends the trial when the cloth is as flat as you can get it.",
     "policy": "Press **Execute** (Enter) for {actor}'s proposal (red arrow), or turn on **Auto-run**.",
     "busy": "Wait: {busy}.",
     "stopped": "The trial has stopped. **Start trial** begins a new one.",
@@ -39,6 +40,9 @@ class StatusFacts:
     estop: bool
     stage: str  # key of HINTS
     message: str | None  # for this client only
+    controller_name: str | None = None  # "participant B" where the controller gave one
+    study: str | None = None  # "trial 3 of 8 · participant B · easy seed 0 · arm human"
+    blind: bool = False  # a blind human arm: mWORD's layers are off on every page
 
 
 BANNER = (
@@ -60,7 +64,8 @@ def banner(facts: StatusFacts) -> str:
     elif facts.controller is None:
         text, background, colour = "Observing — nobody has control (press Take control)", "#e9ecef", "#212529"
     else:
-        text, background, colour = f"Observing — client {facts.controller} has control", "#e9ecef", "#212529"
+        who = facts.controller_name or f"client {facts.controller}"
+        text, background, colour = f"Observing — {who} has control", "#e9ecef", "#212529"
     return BANNER.format(text=text, background=background, colour=colour)
 
 
@@ -88,7 +93,13 @@ def strip(facts: StatusFacts) -> str:
         robot = f"moving {facts.moving_s:.1f} s"
     elif facts.busy:
         robot = f"{robot} · {facts.busy}"
-    lines = [f"**You are client {facts.viewer}** · **Robot:** {robot} · **Actor:** {facts.actor}"]
+    you = facts.controller_name if facts.controller_name and facts.viewer == facts.controller else None
+    you = html.escape(you or f"client {facts.viewer}")
+    lines = [f"**You are {you}** · **Robot:** {robot} · **Actor:** {facts.actor}"]
+    if facts.study:
+        lines.insert(0, f"**{html.escape(facts.study)}**")
+    if facts.blind:
+        lines.append("_Blind arm: the camera image and your own clicks only._")
     if facts.step is not None:
         progress = f"**Step {facts.step} of {facts.max_steps}**"
         if facts.relative is not None:

@@ -16,11 +16,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..actions import ActionError, PixelAction
-from ..engine import StopRule, Ticket, TrialConfig, TrialEngine
+from ..engine import StopRule, Ticket, TrialConfig, TrialEngine, TrialSnapshot
 from ..pairing import TrialPair
 from ..policies import HUMAN, Policy, PolicyContext, make_policy
+from ..records import StopCode, TrialLabels
 from ..session import StepRecord
+from ..study import ASSISTED
 from .settings import TrialSettings
+
+
+def condition_of(actor: str, settings: TrialSettings) -> str:
+    """The arm a trial runs under: `human` (blind), `human-assisted`, or the policy's name."""
+    if actor != HUMAN:
+        return actor
+    return ASSISTED if settings.assisted else HUMAN
+
+
+def blind(trial: TrialSnapshot | None, settings: TrialSettings) -> bool:
+    """Whether mWORD's layers are off on every page: during (and after) a human trial not run as
+    `human-assisted`, and before a trial while a blind human arm is chosen. A trial's own recorded
+    condition decides, so changing the settings mid-trial cannot unblind it."""
+    if trial is not None:
+        return trial.policy == HUMAN and trial.labels.condition != ASSISTED
+    return condition_of(settings.actor, settings) == HUMAN
 
 
 @dataclass
@@ -32,6 +50,7 @@ class ConsoleState:
     proposal: PixelAction | None = None
     auto_run: bool = False
     moving_since: float | None = None
+    shown_at: float | None = None  # when the current frame of the trial reached the console
     rows: list[str] = field(default_factory=list)  # the steps table, one markdown row per step
     pair: TrialPair | None = None
 
@@ -88,18 +107,54 @@ class TrialOps:
             self.state.proposal, self.state.rows = None, []
         self.changed()
 
-    def start(self, ticket: Ticket) -> None:
+    def labels(self, actor: str, shown: list[str], replicate: int | None = None) -> TrialLabels:
+        """What the session records of who ran the trial and what they saw: a blind arm showed
+        no mWORD layer whatever the page's boxes said; on hardware the cloth and replicate."""
         s = self.state.settings
+        condition = condition_of(actor, s)
+        return TrialLabels(
+            participant=s.participant or None,
+            condition=condition,
+            shown_layers=[] if condition == HUMAN else list(shown),
+            cloth=None if self.sim else s.cloth,
+            replicate=replicate if self.sim else s.replicate,
+        )
+
+    def start(self, ticket: Ticket, shown: list[str]) -> None:
+        s = self.state.settings
+        if not self.sim and not s.cloth:
+            raise ActionError(
+                "give the cloth's label (and the replicate) before starting a trial on the robot"
+            )
         self.new_trial()
         self.engine.start_trial(
             s.actor,
-            s.task if self.sim else None,
+            s.task,
             s.seed if self.sim else None,
             config=self.trial_config(),
+            labels=self.labels(s.actor, shown),
             ticket=ticket,
         )
         self.after_step(None)
-        self.report(f"trial started: {s.actor}" + (f", {s.task} seed {s.seed}" if self.sim else ""))
+        where = (
+            f"{s.task} seed {s.seed}" if self.sim else f"{s.task}, cloth {s.cloth} replicate {s.replicate}"
+        )
+        self.report(f"trial started: {condition_of(s.actor, s)}, {s.task} {where}")
+
+    def think_time(self) -> float | None:
+        """Seconds since the current frame reached the console (taken when Execute arrives)."""
+        shown = self.state.shown_at
+        return None if shown is None else max(0.0, time.monotonic() - shown)
+
+    def done(self, who: str) -> None:
+        """The person ends the running trial: the human's judgement that the cloth is flat enough
+        (the thesis's human stopped when coverage converged)."""
+        trial = self.engine.trial
+        if trial is None or trial.stop is not None:
+            raise ActionError("no trial is running")
+        self.engine.stop_trial(StopCode.OPERATOR, f"{who} pressed Done")
+        self.update_proposal()
+        self.report(f"trial ended by {who}")
 
     def plan_for_execute(self) -> PixelAction:
         """The action Execute would send, taken in the caller's thread when the request arrives."""
@@ -113,12 +168,12 @@ class TrialOps:
             )
         return plan
 
-    def push(self, plan: PixelAction, ticket: Ticket) -> None:
+    def push(self, plan: PixelAction, ticket: Ticket, think_s: float | None = None) -> None:
         with self.lock:
             self.state.moving_since = time.monotonic()
         self.changed()
         try:
-            record = self.engine.execute(plan, ticket)
+            record = self.engine.execute(plan, ticket, think_s)
         finally:
             with self.lock:
                 self.state.moving_since = None
@@ -166,6 +221,7 @@ class TrialOps:
                     ]
         with self.lock:
             self.state.clear_clicks()
+            self.state.shown_at = time.monotonic()
             if self.state.auto_run:
                 self.state.moving_since = time.monotonic()
         self.update_proposal()
@@ -200,16 +256,14 @@ class TrialOps:
             except ActionError as error:
                 self.report(str(error))
 
-    def pair_next(self, order: str, ticket: Ticket) -> None:
+    def pair_next(self, order: str, ticket: Ticket, shown: list[str]) -> None:
         s = self.state.settings
         if self.state.pair is None or self.state.pair.done:
             first, second = (part.strip() for part in order.split("→"))
-            self.state.pair = TrialPair(
-                self.engine, s.task if self.sim else None, s.seed if self.sim else None, (first, second)
-            )
+            self.state.pair = TrialPair(self.engine, s.task, s.seed if self.sim else None, (first, second))
         self.new_trial()
         pair = self.state.pair
-        actor = pair.next_arm(self.trial_config(), ticket)
+        actor = pair.next_arm(self.trial_config(), ticket, lambda actor: self.labels(actor, shown))
         if actor is None:
             self.report("pair finished: both arms are in the table and the plot")
             return
