@@ -83,6 +83,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from .engine import TrialEngine
 
     token = access_token(args.host, args.allow_remote)
+    study = None
+    if args.study:
+        from .console.study_walk import StudyWalk
+        from .study import load_plan
+
+        study = StudyWalk(load_plan(Path(args.study)), Path(args.study))  # a bad plan: before any work
     check_port_free(args.host, args.port)  # before building the world, not after
     request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
     rig, live = with_live_camera(open_rig(request, lambda line: print(line, file=sys.stderr)))
@@ -91,7 +97,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         if rig.tasks is not None:
             rig.tasks.load(args.task, args.seed)
         engine.observe()
-        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token)
+        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token, study=study)
     except BaseException:
         engine.close()
         rig.close()
@@ -323,6 +329,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="easy", choices=list(TASKS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
+    p.add_argument(
+        "--study",
+        metavar="STUDY.json",
+        help="walk a plan from mword study plan; progress is kept beside it, so a restart resumes",
+    )
     p.set_defaults(handler=cmd_serve)
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")

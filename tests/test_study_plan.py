@@ -115,3 +115,45 @@ def test_a_bad_plan_file_is_one_error_naming_the_file_and_what_is_wrong(trials, 
     with pytest.raises(ConfigError, match=message) as error:
         load_plan(path)
     assert str(path) in str(error.value)
+
+
+def test_serve_refuses_a_bad_study_plan_in_one_line_before_building_anything(tmp_path, capsys):
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps({"trials": [planned(task="medium")]}))
+    assert main(["serve", "--study", str(path), "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "'medium'" in err and str(path) in err and len(err.strip().splitlines()) == 1
+
+
+def snapshot(folder, code):
+    from app.engine import TrialConfig, TrialSnapshot
+    from app.records import Stop
+
+    return TrialSnapshot("human", "easy", 0, folder, TrialConfig(), (0.3,), (0.9,), (), Stop(code))
+
+
+def test_the_walk_marks_only_finished_trials_and_a_restart_resumes_from_the_progress_file(tmp_path):
+    from app.console.study_walk import StudyWalk, progress_path
+    from app.records import StopCode
+
+    path = tmp_path / "study.json"
+    write_plan(StudyDesign.parse("A,B", "easy", "0", "human,mword", 1).plan(), path)
+    walk = StudyWalk(load_plan(path), path)
+    first = walk.next_for("A")
+    walk.started(first, tmp_path / "s1")
+    assert walk.update(snapshot(tmp_path / "s1", StopCode.ESTOP)) is None  # cut short: run again
+    assert walk.next_for("A") == first
+    walk.started(first, tmp_path / "s2")
+    assert walk.update(snapshot(tmp_path / "other", StopCode.OPERATOR)) is None  # not its session
+    assert walk.update(snapshot(tmp_path / "s2", StopCode.OPERATOR)) == first
+    with open(progress_path(path), "a") as handle:
+        handle.write('{"index": 2, "sess')  # a crash mid-line: that trial was never marked
+    again = StudyWalk(load_plan(path), path)
+    assert again.done == {1: str(tmp_path / "s2")} and again.next_for("A").index == 2
+    assert again.status() == "study: 1 of 4 trials done"
+    second = again.next_for("A")
+    again.started(second, tmp_path / "s3")
+    again.update(snapshot(tmp_path / "s3", StopCode.FLAT))
+    assert StudyWalk(load_plan(path), path).done == {1: str(tmp_path / "s2"), 2: str(tmp_path / "s3")}
+    with pytest.raises(ConfigError, match="participant 'C' is not in"):
+        again.next_for("C")

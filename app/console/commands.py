@@ -41,6 +41,10 @@ class PageCommands(Protocol):
         """The person ends the running trial (stop code `operator`)."""
         ...
 
+    def study_next(self, event: Any, participant: str) -> None:
+        """Start `participant`'s next trial of the study plan."""
+        ...
+
     def layer_switched(self, event: Any) -> None:
         """An overlay checkbox changed: refused (and reverted) while a blind arm runs."""
         ...

@@ -30,6 +30,7 @@ from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
 from .settings import TrialSettings
+from .study_walk import StudyWalk
 from .trial_ops import ConsoleState, TrialOps, blind
 from .view import ImageLayout
 from .worker import Worker
@@ -49,6 +50,7 @@ class Console:
         fps: float = 30.0,
         actor: str = "mword",
         token: str | None = None,
+        study: StudyWalk | None = None,
     ) -> None:
         self.rig, self.engine, self.live = engine.rig, engine, live
         self.lock = threading.RLock()
@@ -72,6 +74,7 @@ class Console:
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
         self.participant_client: int | None = None  # the page that typed the participant's label
+        self.study = study
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
         self.clicks = HumanClicks(
@@ -80,7 +83,10 @@ class Console:
         self.fps = fps
         self._ticked = 0.0
         # before the server: a page may connect as soon as it listens
-        self.pages = Pages(self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout)
+        people = tuple(study.plan.participants) if study is not None else ()
+        self.pages = Pages(
+            self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout, people
+        )
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
@@ -120,10 +126,21 @@ class Console:
         """A line on every page's status (what the robot did); a trial's stop is told once, to all."""
         for client_id in list(self.messages) + list(self.server.get_clients()):
             self.messages[client_id] = message
+        self._study_progress()
         trial = self.engine.trial
         if trial is not None and trial.stop is not None and self._stop_told is not trial:
             self._stop_told = trial
             self.broadcast("Trial stopped", status.stop_line(trial.stop), "blue")
+
+    def _study_progress(self) -> None:
+        """Mark the study trial done once it has finished (checked after every action and tick)."""
+        if self.study is None:
+            return
+        finished = self.study.update(self.engine.snapshot().trial)
+        if finished is not None:
+            self.broadcast(
+                "Study", f"{self.study.line(finished)}: done and marked in the plan's folder", "green"
+            )
 
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
         return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
@@ -163,6 +180,7 @@ class Console:
                 if controller is None or controller != self.participant_client
                 else self.who(controller),
                 blind=blind(engine.trial, state.settings),
+                study=None if self.study is None else self.study.status(),
             )
 
     # --- control ----------------------------------------------------------------------------
@@ -245,6 +263,23 @@ class Console:
     def done(self, event: Any) -> None:
         who = self.who(event.client_id)
         self.worker.submit("ending the trial", lambda ticket: self.ops.done(who), event.client)
+
+    def study_next(self, event: Any, participant: str) -> None:
+        self._not_estopped()
+        study = self.study
+        if study is None:
+            raise ActionError("no study plan: start the console with --study study.json")
+        if study.current is not None:
+            raise ActionError(f"{study.line(study.current[0])} is still running: finish it first")
+        study.next_for(participant)  # an unknown participant is refused here, in the callback
+        with self.lock:
+            self.participant_client = event.client_id
+        shown, owner = self.pages.layers_on(event.client_id), event.client_id
+        self.worker.submit(
+            "starting the study trial",
+            lambda ticket: self.ops.study_next(ticket, shown, participant, study, owner),
+            event.client,
+        )
 
     def layer_switched(self, event: Any) -> None:
         if event.target.value and self.snapshot().blind:
@@ -332,6 +367,7 @@ class Console:
         if now - self._ticked > period:
             self._ticked = now
             self.watch_robot()
+            self._study_progress()
             self.refresh()
 
     def stop(self) -> None:

@@ -62,8 +62,10 @@ class Pages:
         actors: tuple[str, ...],
         sim: bool,
         layout: ImageLayout,
+        participants: tuple[str, ...] = (),
     ) -> None:
         self.commands, self.snapshot = commands, snapshot
+        self.participants = participants  # the study plan's, when the console walks one
         self.settings, self.actors, self.sim, self.layout = settings, actors, sim, layout
         self.pages: dict[int, Page] = {}
         self.picture = Picture()
@@ -72,7 +74,7 @@ class Pages:
 
     def connect(self, client: viser.ClientHandle) -> None:
         do = self.commands
-        panel = ClientPanel(client, self.settings, self.actors, self.sim)
+        panel = ClientPanel(client, self.settings, self.actors, self.sim, bool(self.participants))
         blank = np.zeros((self.layout.height, self.layout.width, 3), np.uint8)
         image = self.layout.add_image(client.scene, 0, blank)
         with panel.pair_folder:
@@ -83,6 +85,12 @@ class Pages:
                 "state. An arm ends at the stop rule or when you press the button._"
             )
         page = Page(client, panel, image, order, table)
+        if self.participants:
+            with panel.study_folder:
+                who = client.gui.add_dropdown("Study participant", self.participants)
+                start = client.gui.add_button("Start next study trial", color="blue")
+            start.on_click(do.guard(lambda e: do.study_next(e, str(who.value))))
+            panel.study_start = start
         guard = do.guard
         panel.estop.on_click(guard(do.estop, needs_control=False))
         panel.release_estop.on_click(guard(do.release_estop))

@@ -69,7 +69,12 @@ def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
 
 class ClientPanel:
     def __init__(
-        self, client: viser.ClientHandle, settings: TrialSettings, actors: tuple[str, ...], sim: bool
+        self,
+        client: viser.ClientHandle,
+        settings: TrialSettings,
+        actors: tuple[str, ...],
+        sim: bool,
+        study: bool = False,
     ) -> None:
         self.client = client
         gui = client.gui
@@ -80,6 +85,8 @@ class ClientPanel:
         self.take = gui.add_button("Take control", color="violet")
         self.release = gui.add_button("Release control", color="gray")
         self.status = gui.add_markdown("")
+        self.study_folder = gui.add_folder("Study", visible=study)
+        self.study_start: Any = None  # the study's Start button, when the console walks a plan
         self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
         self.plot = gui.add_uplot(
             self.series_data([], settings.max_steps, settings.target_rc),
@@ -192,6 +199,8 @@ class ClientPanel:
         self.update(self.capture, "disabled", observer or view.busy or view.estop)
         self.update(self.execute, "disabled", observer or not view.can_execute)
         self.update(self.done, "disabled", observer or not view.can_finish)
+        if self.study_start is not None:
+            self.update(self.study_start, "disabled", observer or view.busy or view.estop)
         for box in self.layers.values():
             self.update(box, "disabled", view.blind)
         self.update(self.cancel, "disabled", observer or view.busy)

@@ -23,6 +23,7 @@ from ..records import StopCode, TrialLabels
 from ..session import StepRecord
 from ..study import ASSISTED
 from .settings import TrialSettings
+from .study_walk import StudyWalk
 
 
 def condition_of(actor: str, settings: TrialSettings) -> str:
@@ -120,7 +121,7 @@ class TrialOps:
             replicate=replicate if self.sim else s.replicate,
         )
 
-    def start(self, ticket: Ticket, shown: list[str]) -> None:
+    def start(self, ticket: Ticket, shown: list[str], replicate: int | None = None) -> None:
         s = self.state.settings
         if not self.sim and not s.cloth:
             raise ActionError(
@@ -132,7 +133,7 @@ class TrialOps:
             s.task,
             s.seed if self.sim else None,
             config=self.trial_config(),
-            labels=self.labels(s.actor, shown),
+            labels=self.labels(s.actor, shown, replicate),
             ticket=ticket,
         )
         self.after_step(None)
@@ -140,6 +141,29 @@ class TrialOps:
             f"{s.task} seed {s.seed}" if self.sim else f"{s.task}, cloth {s.cloth} replicate {s.replicate}"
         )
         self.report(f"trial started: {condition_of(s.actor, s)}, {s.task} {where}")
+
+    def study_next(
+        self, ticket: Ticket, shown: list[str], participant: str, walk: StudyWalk, owner: int
+    ) -> None:
+        """Start the participant's next trial of the plan exactly as planned (actor, task, seed,
+        arm, replicate); a policy arm then runs on Auto-run."""
+        planned = walk.next_for(participant)
+        if planned is None:
+            self.report(f"participant {participant} has done every trial of the plan")
+            return
+        with self.lock:
+            s = self.state.settings
+            s.actor, s.task, s.seed = planned.policy, planned.task, planned.seed
+            s.assisted, s.participant = planned.arm == ASSISTED, participant
+        self.start(ticket, shown, planned.replicate)
+        trial = self.engine.trial
+        assert trial is not None
+        walk.started(planned, trial.folder)
+        self.report(walk.line(planned))
+        if planned.policy != HUMAN and trial.stop is None:
+            with self.lock:
+                self.state.auto_run = True
+            self.auto_run(owner, ticket)
 
     def think_time(self) -> float | None:
         """Seconds since the current frame reached the console (taken when Execute arrives)."""
