@@ -68,7 +68,12 @@ def idle_trial(console):
 def test_a_blind_human_arm_shows_no_layer_records_the_participant_and_think_time_and_ends_with_done(console):
     client, page = join(console)
     client.set_value(page.panel.inputs["participant"], "A")
-    wait_for(lambda: console.state.settings.participant == "A", what="the participant set")
+    holds = page.client.client_id
+    wait_for(
+        lambda: console.state.settings.participant == "A" or not console.control.holds(holds),
+        what="the participant set",
+    )
+    assert console.state.settings.participant == "A", console.messages.get(holds)  # why, if refused
     boxes = page.panel.layers
     wait_for(lambda: not any(box.value for box in boxes.values()), what="the layers off")
     assert all(box.disabled for box in boxes.values())
@@ -87,7 +92,7 @@ def test_a_blind_human_arm_shows_no_layer_records_the_participant_and_think_time
     client.press(page.panel.execute)
     wait_for(lambda: console.engine.trial.steps == 1 and not console.engine.busy, timeout=60, what="the push")
     client.press(page.panel.done)
-    wait_for(lambda: console.engine.trial.stop is not None, what="Done")
+    wait_for(lambda: console.engine.trial.stop is not None and not console.engine.busy, what="Done")
 
     session = load_session(console.engine.trial.folder)
     header = session.header
@@ -118,7 +123,7 @@ def test_an_assisted_human_arm_shows_and_records_mwords_layers(console):
     header = load_session(console.engine.trial.folder).header
     assert header.condition == "human-assisted" and header.shown_layers == LAYER_NAMES
     client.press(page.panel.done)
-    wait_for(lambda: console.engine.trial.stop is not None, what="Done")
+    wait_for(lambda: console.engine.trial.stop is not None and not console.engine.busy, what="Done")
     console.state.settings.assisted = False
     client.close()
 

@@ -126,15 +126,15 @@ class Console:
         """A line on every page's status (what the robot did); a trial's stop is told once, to all."""
         for client_id in list(self.messages) + list(self.server.get_clients()):
             self.messages[client_id] = message
-        self._study_progress()
         trial = self.engine.trial
         if trial is not None and trial.stop is not None and self._stop_told is not trial:
             self._stop_told = trial
             self.broadcast("Trial stopped", status.stop_line(trial.stop), "blue")
 
     def _study_progress(self) -> None:
-        """Mark the study trial done once it has finished (checked after every action and tick)."""
-        if self.study is None:
+        """Mark the study trial done once it has finished (checked every tick, and only while
+        nothing holds the engine's gate: by then the session's outcome is on disk)."""
+        if self.study is None or self.engine.busy:
             return
         finished = self.study.update(self.engine.snapshot().trial)
         if finished is not None:

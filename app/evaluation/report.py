@@ -183,8 +183,9 @@ def table_markdown(report: BenchReport) -> str:
         "**Paired design:** every policy runs from the identical initial state per task and seed (the "
         "seeded simulated state is restored for each trial), so methods are compared seed by seed. "
         f"Seeds {seeds} ({len(report.seeds)} per task), at most {budget} steps, criterion rC > {target}. "
-        "Human sessions recorded in the console join by task and seed (a side-by-side pair first, else "
-        f"the latest session), scored over the same {budget}-step budget.",
+        "Human sessions recorded in the console join by task and seed, every one of them (each pairs with "
+        "the other arm of its side-by-side pair, else the bench's trial on its seed), scored over the "
+        f"same {budget}-step budget; incomplete ones are listed, not counted.",
         "",
         "n: trials per task; rC = final coverage / flat-reference coverage; normalized improvement = "
         "(c − c0) / (c_flat − c0); intervals: 95 % bootstrap (BCa) of the mean, Wilson for the success "
