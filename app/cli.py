@@ -114,6 +114,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     token = access_token(args.host, args.allow_remote)
     profile = _profile(args)  # a bad profile is one line before anything starts
+    study = None
+    if args.study:
+        from .console.study_walk import StudyWalk
+        from .study import load_plan
+
+        study = StudyWalk(load_plan(Path(args.study)), Path(args.study))  # a bad plan: before any work
     check_port_free(args.host, args.port)  # before building the world, not after
     _stop_on_sigterm()
     request = RigRequest(args.backend, args.camera, args.robot_host, args.robot_config, args.calibration)
@@ -123,7 +129,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         if rig.tasks is not None:
             rig.tasks.load(args.task, args.seed)
         engine.observe()
-        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token)
+        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token, study=study)
     except BaseException:
         engine.close()
         rig.close()
@@ -210,6 +216,54 @@ def _require_ray() -> None:
         import ray  # noqa: F401
     except ImportError:
         raise ConfigError("--ray needs Ray: pip install 'mword-console[cluster]'") from None
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .evaluation.collect import collect_sessions
+    from .evaluation.table_one import skipped_lines, write_table
+
+    roots = [Path(folder) for folder in args.sessions]
+    missing = [str(root) for root in roots if not root.is_dir()]
+    if missing:
+        raise ConfigError(f"{', '.join(missing)}: no such folder; give folders that hold sessions")
+    collected = collect_sessions(roots, source="session")
+    for line in skipped_lines(collected.skipped):
+        print(f"mword report: {line}", file=sys.stderr)
+    table, trials = write_table(collected, roots, Path(args.out))
+    print(table.read_text(encoding="utf-8"), end="")
+    print(
+        json.dumps(
+            {
+                "table": str(table),
+                "trials": str(trials),
+                "counted": len(collected.results),
+                "incomplete": len(collected.incomplete),
+                "skipped": len(collected.skipped),
+            }
+        )
+    )
+    return 0
+
+
+def cmd_study_plan(args: argparse.Namespace) -> int:
+    from .study import StudyDesign, write_plan
+
+    design = StudyDesign.parse(args.participants, args.tasks, args.seeds, args.arms, args.repeats)
+    plan = design.plan()
+    out = Path(args.out)
+    write_plan(plan, out)
+    first = {p: next(t.arm for t in plan.trials if t.participant == p) for p in plan.participants}
+    print(
+        json.dumps(
+            {
+                "plan": str(out),
+                "trials": len(plan.trials),
+                "participants": len(plan.participants),
+                "first_arm": first,
+            }
+        )
+    )
+    return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -325,6 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
     _profile_option(p)
+    p.add_argument(
+        "--study",
+        metavar="STUDY.json",
+        help="walk a plan from mword study plan; progress is kept beside it, so a restart resumes",
+    )
     p.set_defaults(handler=cmd_serve)
 
     p = commands.add_parser("bench", help="policies × tasks × seeds headless, paired statistics, Table I")
@@ -366,6 +425,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")
     _profile_option(p)
     p.set_defaults(handler=cmd_bench)
+
+    p = commands.add_parser(
+        "report", help="Table I from any sessions (sim or robot, console or bench), beside the thesis's"
+    )
+    p.add_argument("sessions", nargs="+", metavar="SESSIONS_DIR", help="folders searched for sessions")
+    p.add_argument("--out", default="out/report", metavar="DIR", help="where table1.md and trials.csv go")
+    p.set_defaults(handler=cmd_report)
+
+    study = commands.add_parser("study", help="plan a counterbalanced human vs policy study")
+    study_commands = study.add_subparsers(dest="study_command", required=True, metavar="STUDY_COMMAND")
+    p = study_commands.add_parser(
+        "plan",
+        help="every participant × task × seed × arm, each arm first equally often (Latin square, ABBA)",
+    )
+    p.add_argument("--participants", required=True, metavar="A,B,C,D", help="participant labels")
+    p.add_argument("--tasks", default="easy,hard", help="comma-separated (default easy,hard)")
+    p.add_argument("--seeds", required=True, help="range 1000-1001 or list 1000,1001 (evaluation seeds)")
+    p.add_argument(
+        "--arms", default="human,mword", help="human, human-assisted and/or policies (default human,mword)"
+    )
+    p.add_argument("--repeats", type=int, default=1, metavar="R", help="replicates per task and seed")
+    p.add_argument("--out", default="study.json", metavar="FILE", help="the plan (default study.json)")
+    p.set_defaults(handler=cmd_study_plan)
 
     p = commands.add_parser(
         "replay", help="scrub through saved sessions side by side, or export them to HTML"

@@ -23,6 +23,7 @@ import msgspec
 
 from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
+from perception.height import measure_height
 from robot.geometry import TableGeometry
 from robot.protocols import Camera, Frame, Push, PushReport, RobotFault, TargetRefused
 from robot.rig import Rig
@@ -110,6 +111,7 @@ class TrialState:
     seed: int | None
     folder: Path
     config: TrialConfig
+    labels: TrialLabels = TrialLabels()
     coverages: list[float] = field(default_factory=list)
     actors: list[str] = field(default_factory=list)
     stop: Stop | None = None
@@ -132,6 +134,7 @@ class TrialSnapshot:
     relative: tuple[float, ...]  # rC per step (0 where no reference was captured)
     actors: tuple[str, ...]
     stop: Stop | None
+    labels: TrialLabels = TrialLabels()
 
     @property
     def steps(self) -> int:
@@ -273,6 +276,7 @@ class TrialEngine:
                     tuple(self.relative(c) or 0.0 for c in trial.coverages),
                     tuple(trial.actors),
                     trial.stop,
+                    trial.labels,
                 )
             return EngineSnapshot(view, self.config, self.reference_coverage, self.gate.what, self.last)
 
@@ -281,7 +285,16 @@ class TrialEngine:
         frame = self.rig.camera.read()
         try:
             result = analyze(frame.image, self.config.mword)
-            observation = Observation(frame, result, result.coverage)
+            height = None
+            if frame.depth_m is not None:
+                height = measure_height(
+                    frame.depth_m,
+                    result.mask,
+                    frame.intrinsics.K,
+                    frame.base_T_cam,
+                    self.rig.table.cloth_top_z,
+                )
+            observation = Observation(frame, result, result.coverage, height=height)
         except NoClothError as error:
             observation = Observation(frame, None, 0.0, str(error))
         with self._state_lock:
@@ -365,7 +378,7 @@ class TrialEngine:
                 **msgspec.structs.asdict(labels),
             )
             writer = SessionWriter(folder, header)
-            trial = TrialState(policy, task, seed, folder, config)
+            trial = TrialState(policy, task, seed, folder, config, labels)
             try:
                 with self._state_lock:
                     self.trial, self._writer = trial, writer
@@ -385,6 +398,7 @@ class TrialEngine:
         world: Push | None,
         report: PushReport | None,
         fault: str | None = None,
+        think_s: float | None = None,
     ) -> StepRecord:
         """Write one step (all-or-nothing, `SessionWriter`), then apply the stop rule. Raises
         RecordError when the step could not be written: nothing of it is on disk."""
@@ -413,6 +427,9 @@ class TrialEngine:
             mword=mword_summary(observation.result),
             frame=frame,
             frame_error=frame_error,
+            height_rms_mm=None if observation.height is None else observation.height.height_rms_mm,
+            max_ridge_mm=None if observation.height is None else observation.height.max_ridge_mm,
+            think_s=think_s,
         )
         try:
             writer.append_step(record)
@@ -450,8 +467,11 @@ class TrialEngine:
             raise ActionError(f"no proposal: {observation.problem}")
         return policy.decide(observation)
 
-    def execute(self, action: PixelAction, ticket: Ticket | None = None) -> StepRecord:
-        """Send one action to the robot and record the step. Raises ActionError, EngineBusy,
+    def execute(
+        self, action: PixelAction, ticket: Ticket | None = None, think_s: float | None = None
+    ) -> StepRecord:
+        """Send one action to the robot and record the step (`think_s`: the seconds the person who
+        pressed Execute had the step's frame in front of them). Raises ActionError, EngineBusy,
         robot.protocols.TargetRefused (nothing moved, nothing recorded), RobotFault (the step is
         recorded with the fault and the trial stopped before the error is raised) or RecordError
         (the push happened but could not be recorded: the trial is stopped)."""
@@ -478,9 +498,9 @@ class TrialEngine:
             try:
                 report = self.rig.robot.push(world)
             except RobotFault as fault:
-                self._record_after_push(self.observe(), started, action, world, None, str(fault))
+                self._record_after_push(self.observe(), started, action, world, None, str(fault), think_s)
                 raise
-            return self._record_after_push(self.observe(), started, action, world, report)
+            return self._record_after_push(self.observe(), started, action, world, report, None, think_s)
 
     def _record_after_push(
         self,
@@ -490,11 +510,12 @@ class TrialEngine:
         world: Push,
         report: PushReport | None,
         fault: str | None = None,
+        think_s: float | None = None,
     ) -> StepRecord:
         """The robot has moved: a step that cannot be written stops the trial (no more motion while
         nothing can be recorded) and says exactly what happened."""
         try:
-            return self._record(observation, started, action, world, report, fault)
+            return self._record(observation, started, action, world, report, fault, think_s)
         except RecordError as error:
             if self.trial is not None and self.trial.stop is not None:
                 raise  # the step is on record; what failed after it has stopped the trial already

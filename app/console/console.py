@@ -31,7 +31,8 @@ from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
 from .settings import TrialSettings
-from .trial_ops import ConsoleState, TrialOps
+from .study_walk import StudyWalk
+from .trial_ops import ConsoleState, TrialOps, blind
 from .view import ImageLayout
 from .worker import Worker
 
@@ -50,6 +51,7 @@ class Console:
         fps: float = 30.0,
         actor: str = "mword",
         token: str | None = None,
+        study: StudyWalk | None = None,
     ) -> None:
         self.rig, self.engine, self.live = engine.rig, engine, live
         self.lock = threading.RLock()
@@ -72,6 +74,8 @@ class Console:
         intrinsics = self.live.intrinsics
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
+        self.participant_client: int | None = None  # the page that typed the participant's label
+        self.study = study
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
         self.clicks = HumanClicks(
@@ -80,7 +84,10 @@ class Console:
         self.fps = fps
         self._ticked = 0.0
         # before the server: a page may connect as soon as it listens
-        self.pages = Pages(self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout)
+        people = tuple(study.plan.participants) if study is not None else ()
+        self.pages = Pages(
+            self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout, people
+        )
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
@@ -125,16 +132,36 @@ class Console:
             self._stop_told = trial
             self.broadcast("Trial stopped", status.stop_line(trial.stop), "blue")
 
+    def _study_progress(self) -> None:
+        """Mark the study trial done once it has finished (checked every tick, and only while
+        nothing holds the engine's gate: by then the session's outcome is on disk)."""
+        if self.study is None or self.engine.busy:
+            return
+        finished = self.study.update(self.engine.snapshot().trial)
+        if finished is not None:
+            self.broadcast(
+                "Study", f"{self.study.line(finished)}: done and marked in the plan's folder", "green"
+            )
+
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
         return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+
+    def who(self, client_id: int | None) -> str:
+        """How messages name a page: its participant where the controller gave one."""
+        participant = self.state.settings.participant
+        if participant and client_id is not None and client_id == self.participant_client:
+            return f"participant {participant}"
+        return f"client {client_id}"
 
     def snapshot(self) -> ConsoleSnapshot:
         """The state every page renders, taken at once under the console's lock."""
         with self.lock:
             state, pair = self.state, self.state.pair
             finished = pair is not None and bool(pair.arms)
+            engine = self.engine.snapshot()
+            controller = self.control.holder
             return ConsoleSnapshot(
-                engine=self.engine.snapshot(),
+                engine=engine,
                 settings=state.settings.values(),
                 actor=state.settings.actor,
                 pending=state.pending,
@@ -150,6 +177,11 @@ class Console:
                 robot_state=self.rig.robot.state(),
                 estopped=self.ops.estopped,
                 messages=dict(self.messages),
+                controller_name=None
+                if controller is None or controller != self.participant_client
+                else self.who(controller),
+                blind=blind(engine.trial, state.settings),
+                study=None if self.study is None else self.study.status(),
             )
 
     # --- control ----------------------------------------------------------------------------
@@ -183,28 +215,31 @@ class Console:
         self.messages.pop(client.client_id, None)
         if self.control.holds(client.client_id):
             self.control.lose(client.client_id, "the page disconnected or stopped answering")
-            self.broadcast("Control", f"client {client.client_id} disconnected: nobody has control", "yellow")
+            who = self.who(client.client_id)
+            self.broadcast("Control", f"{who} disconnected: nobody has control", "yellow")
         self.refresh()
 
     def estop(self, event: Any) -> None:
         self.rig.robot.stop()
         self.control.interrupt("e-stop")
         self._robot_seen = (True, self._robot_seen[1])
-        self.broadcast("E-STOP", f"client {event.client_id} pressed the e-stop: the robot is stopped", "red")
+        self.broadcast(
+            "E-STOP", f"{self.who(event.client_id)} pressed the e-stop: the robot is stopped", "red"
+        )
 
     def release_estop(self, event: Any) -> None:
         self.rig.robot.reset_stop()
-        self.broadcast("E-stop released", f"client {event.client_id} released the e-stop", "green")
+        self.broadcast("E-stop released", f"{self.who(event.client_id)} released the e-stop", "green")
 
     def take_control(self, event: Any) -> None:
         self.control.take(event.client_id)
-        self.broadcast("Control", f"client {event.client_id} has control", "green")
+        self.broadcast("Control", f"{self.who(event.client_id)} has control", "green")
 
     def release_control(self, event: Any) -> None:
         self.control.lose(event.client_id, "released")
         with self.lock:
             self.state.clear_clicks()
-        self.broadcast("Control", f"client {event.client_id} released control", "blue")
+        self.broadcast("Control", f"{self.who(event.client_id)} released control", "blue")
 
     # --- requests that move the robot: claimed here, in the callback ------------------------
     def _not_estopped(self) -> None:
@@ -213,14 +248,43 @@ class Console:
 
     def start_trial(self, event: Any) -> None:
         self._not_estopped()
+        shown = self.pages.layers_on(event.client_id)
         self.worker.submit(
-            "building the task" if self.ops.sim else "starting the trial", self.ops.start, event.client
+            "building the task" if self.ops.sim else "starting the trial",
+            lambda ticket: self.ops.start(ticket, shown),
+            event.client,
         )
 
     def execute(self, event: Any) -> None:
         self._not_estopped()
         plan = self.ops.plan_for_execute()
-        self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket), event.client)
+        think_s = self.ops.think_time()
+        self.worker.submit("pushing", lambda ticket: self.ops.push(plan, ticket, think_s), event.client)
+
+    def done(self, event: Any) -> None:
+        who = self.who(event.client_id)
+        self.worker.submit("ending the trial", lambda ticket: self.ops.done(who), event.client)
+
+    def study_next(self, event: Any, participant: str) -> None:
+        self._not_estopped()
+        study = self.study
+        if study is None:
+            raise ActionError("no study plan: start the console with --study study.json")
+        if study.current is not None:
+            raise ActionError(f"{study.line(study.current[0])} is still running: finish it first")
+        study.next_for(participant)  # an unknown participant is refused here, in the callback
+        with self.lock:
+            self.participant_client = event.client_id
+        shown, owner = self.pages.layers_on(event.client_id), event.client_id
+        self.worker.submit(
+            "starting the study trial",
+            lambda ticket: self.ops.study_next(ticket, shown, participant, study, owner),
+            event.client,
+        )
+
+    def layer_switched(self, event: Any) -> None:
+        if event.target.value and self.snapshot().blind:
+            raise ActionError("this is a blind arm: mWORD's layers stay off until it ends")
 
     def bad_input(self, client: Any, error: BadMessage) -> None:
         log.warning("bad message from client %s: %s", client.client_id, error)
@@ -239,6 +303,8 @@ class Console:
             self.state.settings.set(name, event.target.value, self.actors)
             if name == "actor":
                 self.state.clear_clicks()
+            if name == "participant":
+                self.participant_client = event.client_id
         if name == "actor":
             self.ops.update_proposal()
 
@@ -266,8 +332,9 @@ class Console:
 
     def pair_next(self, event: Any, order: str) -> None:
         self._not_estopped()
+        shown = self.pages.layers_on(event.client_id)
         self.worker.submit(
-            "starting the next arm", lambda ticket: self.ops.pair_next(order, ticket), event.client
+            "starting the next arm", lambda ticket: self.ops.pair_next(order, ticket, shown), event.client
         )
 
     def capture(self, event: Any) -> None:
@@ -305,6 +372,7 @@ class Console:
         if now - self._ticked > period:
             self._ticked = now
             self.watch_robot()
+            self._study_progress()
             self.refresh()
 
     def stop(self) -> None:

@@ -14,17 +14,26 @@ from typing import Any
 
 from robot.tasks import TASKS
 
+from ..study import LABEL
 from .control import BadMessage
 
 
 @dataclass
 class TrialSettings:
+    """`participant` names who acts (recorded, and named on every page instead of "client N");
+    `assisted` lets a human see mWORD's layers (the `human-assisted` condition; a human is blind
+    otherwise); `cloth` and `replicate` label a trial on hardware, where no seed names the state."""
+
     actor: str
     task: str
     seed: int
     stretch_cm: float  # the push distance on the cloth, shared by the human and every policy
     max_steps: int
     target_rc: float
+    participant: str = ""
+    assisted: bool = False
+    cloth: str = ""
+    replicate: int = 1
 
     def set(self, name: str, value: Any, actors: tuple[str, ...]) -> None:
         """Validate one edit and commit it; raises BadMessage naming the field."""
@@ -39,11 +48,12 @@ LIMITS = {
     "stretch_cm": (0.5, 50.0),
     "max_steps": (1, 10_000),
     "target_rc": (0.5, 1.0),
+    "replicate": (1, 10_000),
 }
 
 
 NUMBERS = tuple(LIMITS)
-WHOLE = ("seed", "max_steps")
+WHOLE = ("seed", "max_steps", "replicate")
 
 
 def check_sent(name: str, value: Any) -> None:
@@ -56,6 +66,16 @@ def check_sent(name: str, value: Any) -> None:
 
 
 def _check(name: str, value: Any, actors: tuple[str, ...]) -> Any:
+    if name in ("participant", "cloth"):
+        if not isinstance(value, str) or (value.strip() and not LABEL.fullmatch(value.strip())):
+            raise BadMessage(
+                f"{name} must be a label (letters, digits, '_', '.', '-', at most 32), not {value!r}"
+            )
+        return value.strip()
+    if name == "assisted":
+        if not isinstance(value, bool):
+            raise BadMessage(f"assisted must be true or false, not {value!r}")
+        return value
     if name in ("actor", "task"):
         options = actors if name == "actor" else TASKS
         if not isinstance(value, str) or value not in options:

@@ -52,6 +52,7 @@ CSV_FIELDS = (
     "pair_arm",
     "session",
     "coverages",
+    "final_height_rms_mm",
 )
 
 
@@ -121,6 +122,9 @@ def write_csv(report: BenchReport, path: Path) -> None:
                     "pair_arm": r.pair_arm or "",
                     "session": r.session,
                     "coverages": " ".join(repr(c) for c in r.coverages),
+                    "final_height_rms_mm": ""
+                    if r.final_height_rms_mm is None
+                    else repr(r.final_height_rms_mm),
                 }
             )
         for f in report.failed:
@@ -138,16 +142,16 @@ def write_csv(report: BenchReport, path: Path) -> None:
     temporary.replace(path)
 
 
-def _num(value: float, digits: int = 3) -> str:
+def fmt_num(value: float, digits: int = 3) -> str:
     return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _ci(interval: Interval) -> str:
+def fmt_ci(interval: Interval) -> str:
     return "" if not math.isfinite(interval.low) else f" [{interval.low:.3f}, {interval.high:.3f}]"
 
 
-def _estimate(estimate: Estimate) -> str:
-    return _num(estimate.mean) + _ci(estimate.ci)
+def fmt_estimate(estimate: Estimate) -> str:
+    return fmt_num(estimate.mean) + fmt_ci(estimate.ci)
 
 
 def _cells(cell: CellSummary | None, budget: int) -> list[str]:
@@ -155,11 +159,11 @@ def _cells(cell: CellSummary | None, budget: int) -> list[str]:
         return ["–"] * 7
     ttc = cell.to_criterion
     return [
-        _num(cell.steps, 2),
-        _num(cell.final_coverage, 4),
-        _estimate(cell.relative_coverage),
-        f"{cell.success.successes}/{cell.success.n}{_ci(cell.success.ci)}",
-        _estimate(cell.normalized_improvement),
+        fmt_num(cell.steps.mean, 2),
+        fmt_num(cell.final_coverage.mean, 4),
+        fmt_estimate(cell.relative_coverage),
+        f"{cell.success.successes}/{cell.success.n}{fmt_ci(cell.success.ci)}",
+        fmt_estimate(cell.normalized_improvement),
         str(ttc.median) if ttc.median is not None else f"> {budget}",
         str(cell.refused),
     ]
@@ -187,8 +191,9 @@ def table_markdown(report: BenchReport) -> str:
         "seeded simulated state is restored for each trial), so methods are compared seed by seed. "
         f"Seeds {seeds} ({len(report.seeds)} per task) — {seed_set(report.seeds)} —, at most {budget} "
         f"steps, criterion rC > {target}. "
-        "Human sessions recorded in the console join by task and seed (a side-by-side pair first, else "
-        f"the latest session), scored over the same {budget}-step budget.",
+        "Human sessions recorded in the console join by task and seed, every one of them (each pairs with "
+        "the other arm of its side-by-side pair, else the bench's trial on its seed), scored over the "
+        f"same {budget}-step budget; incomplete ones are listed, not counted.",
         "",
         "n: trials per task; rC = final coverage / flat-reference coverage; normalized improvement = "
         "(c − c0) / (c_flat − c0); intervals: 95 % bootstrap (BCa) of the mean, Wilson for the success "
@@ -222,7 +227,9 @@ def table_markdown(report: BenchReport) -> str:
     lines[2:2] = _headline(found, report.baseline)
     lines += [
         "",
-        f"## Paired comparisons (final rC, a − b, per seed; baseline {report.baseline})",
+        f"## Paired comparisons (per seed; baseline {report.baseline}): final rC, and final wrinkle "
+        "height where the camera gave depth (RMS height of the cloth's top surface above a flat "
+        "cloth, mm: lower is flatter; coverage cannot see wrinkles inside the outline, the height can)",
         "",
         f"A verdict says one method beats another only when the 95 % bootstrap CI of the mean difference "
         f"excludes 0 and the Wilcoxon signed-rank p, Holm-adjusted over the {len(found)} comparisons "
@@ -233,9 +240,9 @@ def table_markdown(report: BenchReport) -> str:
     ]
     if found:
         lines += [
-            "| Task | a − b | pairs | mean difference [95 % CI] | wins / ties / losses | Wilcoxon p "
-            "| Holm p | unpaired (failed) |",
-            "|---|---|---|---|---|---|---|---|",
+            "| Task | measure | a better than b by | pairs | mean difference [95 % CI] "
+            "| wins / ties / losses | Wilcoxon p | Holm p | unpaired (failed) |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         lines += [_comparison_row(c) for c in found]
         lines += ["", "**Verdicts**", ""] + [f"- {c.verdict()}" for c in found]
@@ -277,7 +284,8 @@ def _headline(found: Sequence[Comparison], baseline: str) -> list[str]:
 def _comparison_row(c: Comparison) -> str:
     d = c.difference
     return (
-        f"| {c.task} | {c.a} − {c.b} | {d.n} | {d.difference.mean:+.3f}{_ci(d.difference.ci)} | "
+        f"| {c.task} | {c.metric.name} ({c.metric.unit}) | {c.metric.improvement_label(c.a, c.b)} | {d.n} | "
+        f"{d.difference.mean:+.3f}{fmt_ci(d.difference.ci)} | "
         f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} | {format_p(c.p)} | "
         f"{'; '.join(c.failed) or '–'} |"
     )

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 from perception import MwordConfig, MwordResult
+from perception.height import HeightMeasure
 from robot.protocols import Frame
 from robot.rig import Rig
 
@@ -29,6 +30,7 @@ class Observation:
     result: MwordResult | None
     coverage: float
     problem: str | None = None
+    height: HeightMeasure | None = None  # the wrinkle height, where the camera gives depth
 
 
 @dataclass(frozen=True)
