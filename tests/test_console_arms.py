@@ -147,10 +147,12 @@ def test_on_the_robot_the_controller_gives_task_cloth_and_replicate_before_start
             lambda: "cloth's label" in console.messages.get(page.client.client_id, ""), what="the refusal"
         )
         assert engine.trial is None
-        client.set_value(page.panel.inputs["task"], "hard")
-        client.set_value(page.panel.inputs["cloth"], "towel-2")
-        client.set_value(page.panel.inputs["replicate"], 3)
-        wait_for(lambda: console.state.settings.replicate == 3, what="the labels set")
+        for name, value in (("task", "hard"), ("cloth", "towel-2"), ("replicate", 3)):
+            client.set_value(page.panel.inputs[name], value)
+            wait_for(
+                lambda name=name, value=value: getattr(console.state.settings, name) == value,
+                what=f"{name} set ({console.messages})",
+            )
         client.press(page.panel.start)
         wait_for(lambda: engine.trial is not None and not engine.busy, what="the trial")
         header = load_session(engine.trial.folder).header

@@ -80,6 +80,9 @@ def start_trial(page, console):
 
 
 def click_pixel(page, console, client, pixel):
+    """A person's click on image pixel (u, v); toasts over the image are closed first (a point under
+    one would land on the toast, as it would for a person)."""
+    close_toasts(page)
     x, y = pixel_to_page(page, client, pixel, console.layout)
     page.mouse.click(x, y)
 
@@ -121,9 +124,9 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     page.close()
 
 
-def blue_centroid(image: np.ndarray) -> tuple[float, float]:
-    blue, green, red = (image[..., c].astype(int) for c in range(3))
-    ys, xs = np.nonzero((blue > 120) & (blue > red + 60) & (blue > green + 30))
+def cloth_centroid(image: np.ndarray) -> tuple[float, float]:
+    """Centre of the saturated pixels: every seed's fabric is a saturated colour, the table is not."""
+    ys, xs = np.nonzero(cv2.cvtColor(image, cv2.COLOR_BGR2HSV)[..., 1] > 80)
     return xs.mean(), ys.mean()
 
 
@@ -169,10 +172,10 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     canvas, shot = settled_canvas(page)
     assert canvas["width"] < size[0] - 300  # the image sits beside the docked panel, not under it
     x0, y0 = canvas["x"], canvas["y"]
-    x, y = blue_centroid(shot)
+    x, y = cloth_centroid(shot)
     page.mouse.click(x0 + x, y0 + y)
     pending = wait_for(lambda: console.state.pending, what="the first click")
-    centre = blue_centroid(console.engine.last.frame.image)
+    centre = cloth_centroid(console.engine.last.frame.image)
     assert np.hypot(pending[0] - centre[0], pending[1] - centre[1]) < 6.0  # JPEG, scaled on screen
     page.keyboard.press("Escape")  # the documented shortcut: forget the clicks
     wait_for(lambda: console.state.pending is None, what="Esc to cancel the click")

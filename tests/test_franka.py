@@ -391,26 +391,31 @@ def test_a_press_that_would_trip_the_force_threshold_is_refused():
         FrankaConfig(stiffness_z=2000.0, press_depth=0.02)
 
 
-@pytest.fixture
-def franka_engine(tmp_path):
-    """The trial engine on the FrankaRobot + stand-in, a folder camera showing the sample cloth,
-    a trial started, and a 6 cm push along x from (0.5, 0) as pixels."""
+def engine_on_the_franka(tmp_path) -> tuple[TrialEngine, FrankaRobot, FakePanda, PixelAction]:
+    """The trial engine on the FrankaRobot + stand-in with a folder camera showing the sample cloth
+    (never flat: the folder shows one image), and a 6 cm push along x from (0.5, 0) as pixels."""
     frames = tmp_path / "camera"
     frames.mkdir()
     shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
     camera = FolderCamera(frames)
     robot, panda = connect()
-    never_flat = TrialConfig(stop=StopRule(target_relative_coverage=1.5))  # the folder shows one image
+    never_flat = TrialConfig(stop=StopRule(target_relative_coverage=1.5))
     engine = TrialEngine(
         Rig("franka", camera, robot, CONFIG.table), never_flat, sessions_root=tmp_path / "sessions"
     )
+    z = CONFIG.table.cloth_top_z
+    pixels = project_points(camera.intrinsics, camera.base_T_cam, np.array([[0.5, 0.0, z], [0.56, 0.0, z]]))
+    start, end = (tuple(float(v) for v in point) for point in pixels)
+    return engine, robot, panda, PixelAction(start, end, "human")
+
+
+@pytest.fixture
+def franka_engine(tmp_path):
+    """`engine_on_the_franka` with the flat reference captured and a trial started."""
+    engine, robot, panda, action = engine_on_the_franka(tmp_path)
     engine.capture_reference()
     engine.start_trial("human")
-    z = CONFIG.table.cloth_top_z
-    start, end = project_points(
-        camera.intrinsics, camera.base_T_cam, np.array([[0.5, 0.0, z], [0.56, 0.0, z]])
-    )
-    yield engine, robot, panda, PixelAction(tuple(start), tuple(end), "human")
+    yield engine, robot, panda, action
     engine.close()
 
 

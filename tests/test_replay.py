@@ -44,8 +44,9 @@ def screenshot(page) -> np.ndarray:
 
 
 def cloth_fraction(image: np.ndarray) -> float:
-    blue, green, red = image[..., 0].astype(int), image[..., 1].astype(int), image[..., 2].astype(int)
-    return float(np.mean((blue > 120) & (blue > red + 60) & (blue > green + 30)))
+    """The share of saturated pixels: every seed's fabric is a saturated colour, the table and a
+    placeholder are not."""
+    return float(np.mean(cv2.cvtColor(image, cv2.COLOR_BGR2HSV)[..., 1] > 80))
 
 
 def copy_session(folder, tmp_path, name="copy"):

@@ -4,22 +4,16 @@ ours, paired comparisons, incomplete sessions listed and bad ones skipped in one
 
 import csv
 import json
-import shutil
 from pathlib import Path
-
-import numpy as np
 
 from app.actions import PixelAction
 from app.cli import main
 from app.engine import StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, make_policy
 from app.records import StopCode, TrialLabels
-from robot.folder_camera import FolderCamera
-from robot.geometry import project_points
-from robot.rig import Rig
 from robot.sim.rig import open_sim_rig
 
-from .test_franka import CONFIG, ROOT, connect
+from .test_franka import engine_on_the_franka
 
 
 def mword_push(engine: TrialEngine, source: str) -> PixelAction:
@@ -85,17 +79,8 @@ def test_a_report_on_sim_sessions_of_two_actors_counts_every_replicate_beside_th
 
 
 def test_a_report_on_franka_sessions_groups_by_task_and_cloth_and_pairs_by_replicate(tmp_path, capsys):
-    frames = tmp_path / "camera"
-    frames.mkdir()
-    shutil.copy(ROOT / "static" / "sample_cloth.png", frames / "0.png")
-    camera = FolderCamera(frames)
-    robot, _ = connect()
-    never_flat = TrialConfig(stop=StopRule(target_relative_coverage=1.5))  # the folder shows one image
-    rig = Rig("franka", camera, robot, CONFIG.table)
-    engine = TrialEngine(rig, never_flat, sessions_root=tmp_path / "sessions")
-    z = CONFIG.table.cloth_top_z
-    pixels = project_points(camera.intrinsics, camera.base_T_cam, np.array([[0.5, 0.0, z], [0.56, 0.0, z]]))
-    start, end = (tuple(float(v) for v in point) for point in pixels)
+    engine, _, _, push = engine_on_the_franka(tmp_path)
+    start, end = push.start, push.end
     try:
         engine.capture_reference()
         for actor, cloth, replicate in [
