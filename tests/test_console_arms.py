@@ -123,7 +123,10 @@ def test_an_assisted_human_arm_shows_and_records_mwords_layers(console):
     header = load_session(console.engine.trial.folder).header
     assert header.condition == "human-assisted" and header.shown_layers == LAYER_NAMES
     client.press(page.panel.done)
-    wait_for(lambda: console.engine.trial.stop is not None and not console.engine.busy, what="Done")
+    wait_for(
+        lambda: console.engine.trial.stop is not None and not console.engine.busy,
+        what=f"Done ({console.messages}, {console.control.holder}, {console.engine.gate.what})",
+    )
     console.state.settings.assisted = False
     client.close()
 

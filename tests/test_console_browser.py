@@ -11,6 +11,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import expect
 
 from app.console.view import is_flat
+from perception.segmentation import segment_cloth
 from tests.headless import pixel_to_page, wait_for
 
 from .browser import sim_console
@@ -125,8 +126,9 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
 
 
 def cloth_centroid(image: np.ndarray) -> tuple[float, float]:
-    """Centre of the saturated pixels: every seed's fabric is a saturated colour, the table is not."""
-    ys, xs = np.nonzero(cv2.cvtColor(image, cv2.COLOR_BGR2HSV)[..., 1] > 80)
+    """Centre of the cloth as the product segments it (every seed has its own fabric and print, so
+    no fixed colour test finds it on the JPEG shown on screen and on the frame alike)."""
+    ys, xs = np.nonzero(segment_cloth(image))
     return xs.mean(), ys.mean()
 
 
