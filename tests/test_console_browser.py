@@ -88,6 +88,18 @@ def click_pixel(page, console, client, pixel):
     page.mouse.click(x, y)
 
 
+def click_until(page, console, client, pixel, registered, what: str):
+    """Click `pixel` until the console registers it: a toast that pops up over the image after the
+    toasts were closed takes the click, as it would a person's, who then clicks again."""
+    for _ in range(3):
+        click_pixel(page, console, client, pixel)
+        try:
+            return wait_for(registered, timeout=10, what=what)
+        except AssertionError:
+            continue
+    return wait_for(registered, timeout=1, what=what)
+
+
 def steps_of(console):
     path = console.engine.trial.folder / "steps.jsonl"
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
@@ -100,8 +112,9 @@ def test_human_clicks_point_and_direction_then_execute_logs_the_step(browser, co
     result = console.engine.last.result
     first = result.operation_point
     direction = np.array(result.stretch_direction)
-    click_pixel(page, console, client, first)
-    pending = wait_for(lambda: console.state.pending, what="the pending first click")
+    pending = click_until(
+        page, console, client, first, lambda: console.state.pending, "the pending first click"
+    )
     assert np.allclose(pending, first, atol=2.0)
     page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
     click_pixel(page, console, client, tuple(np.add(first, direction * 60)))
