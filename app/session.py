@@ -49,7 +49,7 @@ def _plain_number(value: Any) -> Any:
     """numpy scalars (what perception and geometry compute) as the Python numbers JSON holds."""
     if isinstance(value, np.generic):
         return value.item()
-    raise NotImplementedError(f"{type(value).__name__} cannot be stored in a session record")
+    raise TypeError(f"{type(value).__name__} cannot be stored in a session record")
 
 
 _ENCODER = msgspec.json.Encoder(enc_hook=_plain_number)
