@@ -128,6 +128,7 @@ from robot.sim.rig import open_sim_rig
 folder = Path(sys.argv[1])
 with open_sim_rig() as rig:
     engine = TrialEngine(rig, sessions_root=folder.parent)
+    rig.tasks.load("easy", 0)  # built and cached now if it was not: the limit is for the session
     engine.capture_reference()
     resource.setrlimit(resource.RLIMIT_FSIZE, (300, resource.RLIM_INFINITY))  # less than a header
     try:
