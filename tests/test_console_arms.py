@@ -113,7 +113,9 @@ def test_an_assisted_human_arm_shows_and_records_mwords_layers(console):
     client.press(page.panel.start)
     wait_for(
         lambda: (
-            console.engine.trial is not None and console.engine.trial.labels.condition == "human-assisted"
+            console.engine.trial is not None
+            and console.engine.trial.labels.condition == "human-assisted"
+            and not console.engine.busy  # the start's own work (its first analysis) has ended
         ),
         timeout=120,
         what="the assisted trial",

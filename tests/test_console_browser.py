@@ -199,8 +199,12 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     page.mouse.move(x0 + x + 150, y0 + y + 80, steps=8)  # a drag orbits viser's camera ...
     page.mouse.up()
     page.keyboard.press("ArrowLeft")  # ... and the arrow keys rotate it
-    page.wait_for_timeout(800)
-    assert is_flat(client.camera)  # ... but the view stays straight down (pan and zoom only)
+    height = client.camera.position[2]
+    page.mouse.wheel(0, -200)  # a zoom after them: its update reaches the server after theirs
+    wait_for(  # ... but the view stays straight down (pan and zoom only)
+        lambda: is_flat(client.camera) and abs(client.camera.position[2] - height) > 1e-3,
+        what=f"the zoomed view straight down (camera {client.camera.position}, {client.camera.look_at})",
+    )
     page.close()
 
 
@@ -218,9 +222,8 @@ def test_an_observer_cannot_change_settings_or_move_the_robot_and_sees_why(brows
         assert observer.get_by_label(label).is_disabled()
     steps = console.engine.trial.steps
     click_pixel(observer, console, observer_client, console.engine.last.result.operation_point)
-    observer.wait_for_timeout(600)
-    assert console.state.pending is None
-    assert observer.get_by_text("you are observing").first.is_visible()  # the observer is told ...
+    observer.get_by_text("you are observing").first.wait_for(timeout=10_000)  # the observer is told ...
+    assert console.state.pending is None  # (the refusal comes from the click's own handler)
     assert controller.get_by_text("you are observing").count() == 0  # ... the controller is not
     assert console.engine.trial.steps == steps and console.control.holds(controller_client.client_id)
     observer.close()
@@ -253,8 +256,7 @@ def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(brow
         page.get_by_text("E-STOP ENGAGED").first.wait_for(timeout=5000)
         page.get_by_text("pressed the e-stop").first.wait_for(timeout=5000)  # the (sticky) toast, every page
     assert "E-STOPPED" in console.state.rows[-1]
-    controller.wait_for_timeout(300)
-    assert controller.get_by_role("button", name=START).is_disabled()
+    wait_for(lambda: controller.get_by_role("button", name=START).is_disabled(), what="Start disabled")
     with pytest.raises(Exception, match="e-stop is engaged"):
         console.start_trial(type("Event", (), {"client": None, "client_id": client.client_id})())
     controller.get_by_role("button", name="Release e-stop / recover").click()

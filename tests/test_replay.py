@@ -178,10 +178,13 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         wait_for(lambda: first_page.step == 1, what="the first page at step 1")
         wait_for(lambda: (page.wait_for_timeout(100), len(images) > before)[1], what="the step-1 frames")
         assert max(viewer.pages.values(), key=lambda p: p.client.client_id).step == 0  # per page
-        page.wait_for_timeout(1000)
-        assert page.get_by_text("step 1 of").count() >= 1
-        assert page.get_by_text("finished at step 1").count() == 0
-        assert np.abs(screenshot(page).astype(int) - shot.astype(int)).mean() > 0.5  # the picture changed
+        page.get_by_text("step 1 of").first.wait_for(timeout=30_000)  # the status line of step 1 ...
+        assert page.get_by_text("finished at step 1").count() == 0  # ... in the same update as this
+        wait_for(  # the step-1 picture decoded and drawn
+            lambda: np.abs(screenshot(page).astype(int) - shot.astype(int)).mean() > 0.5,
+            timeout=30,
+            what="the picture to change",
+        )
         cursor = first_page.plot.data[-1]
         assert np.nanargmax(cursor) == 1  # the plot's cursor on the current step
         other.close()
@@ -315,7 +318,7 @@ def test_the_viewer_shows_session_text_as_text_and_fetches_no_image_it_names(bro
         page.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         page.get_by_text("step 0 of 1").first.wait_for(timeout=30_000)
         assert page.get_by_text(f"fault: {markdown}").count() == 1  # as typed, not rendered
-        page.wait_for_timeout(1000)
+        assert page.locator(f"img[src*='{site.server_port}']").count() == 0  # no image element for it
         assert fetched == []
         page.close()
     finally:
