@@ -29,7 +29,7 @@ from robot.protocols import Camera, Frame, Push, PushReport, RobotFault, TargetR
 from robot.rig import Rig
 
 from .actions import MIN_PUSH_FRACTION, ActionError, PixelAction, executable_push, stretch_pixels
-from .policies import Observation, Policy
+from .policies import Observation, Policy, PolicyContext
 from .records import (
     FORMAT_VERSION,
     CameraRecord,
@@ -256,6 +256,13 @@ class TrialEngine:
         """The running trial's settings (fixed at its start), else the engine's default."""
         trial = self.trial
         return trial.config if trial is not None else self.default_config
+
+    def policy_context(self, seed: int) -> PolicyContext:
+        """What a policy for the running trial is built from: its mWORD settings (a stretch in
+        metres already in this camera's pixels) and its shortening rule, so the policy checks its
+        proposals exactly as `execute` will."""
+        config = self.config
+        return PolicyContext(config.mword, seed, self.rig, config.min_push_fraction)
 
     @property
     def busy(self) -> bool:

@@ -59,6 +59,36 @@ def decide(name: str, rig: Rig, engine: TrialEngine, seed: int = SEED):
     return make_policy(name, PolicyContext(engine.config.mword, seed, rig)).decide(engine.last)
 
 
+@pytest.mark.parametrize("name", ["mword", "mword-radial", "mword-literal"])
+def test_a_policy_checks_its_proposals_with_the_trials_own_shortening_rule(name, rig, tmp_path):
+    """A box that cuts the first push at about 60 % of its length: the default rule (shorten to no
+    less than half) executes it shortened; a trial that allows no shortening refuses it, and its
+    policy — built by the engine for that trial — moves on to a push the engine will execute."""
+    engine = engine_on(rig, tmp_path)
+    frame = engine.last.frame
+    first = decide(name, rig, engine)
+    push = to_world(first, frame, rig.table)
+    end = np.add(push.point[:2], np.multiply(push.direction, push.distance))
+    axis = int(np.argmax(np.abs(push.direction)))
+    cut = push.point[axis] + 0.6 * (end[axis] - push.point[axis])
+    lower, upper = list(rig.world.config.workspace_lower), list(rig.world.config.workspace_upper)
+    if end[axis] > push.point[axis]:
+        upper[axis] = cut
+    else:
+        lower[axis] = cut
+    cut_rig = boxed(rig, tuple(lower), tuple(upper))
+    executable_push(first, frame, cut_rig.table, cut_rig.robot.check_push)  # shortened: allowed
+    with pytest.raises(TargetRefused):
+        executable_push(first, frame, cut_rig.table, cut_rig.robot.check_push, min_fraction=1.0)
+    engine.close()
+    strict = TrialEngine(cut_rig, sessions_root=tmp_path)
+    strict.start_trial("test", "easy", SEED, config=TrialConfig(min_push_fraction=1.0))
+    action = make_policy(name, strict.policy_context(SEED)).decide(strict.last)
+    assert action.tries > 1 and action.start != first.start
+    executable_push(action, frame, cut_rig.table, cut_rig.robot.check_push, min_fraction=1.0)
+    strict.close()
+
+
 @pytest.mark.parametrize("name", IMAGE_POLICIES)
 def test_every_image_policy_pushes_mwords_distance_through_the_engines_one_path(name, rig, tmp_path):
     """Stretch by magnitude, so mWORD's distance on this frame is not the fixed setting: a policy

@@ -18,7 +18,7 @@ from pathlib import Path
 from ..actions import ActionError, PixelAction
 from ..engine import StopRule, Ticket, TrialConfig, TrialEngine, TrialSnapshot
 from ..pairing import TrialPair
-from ..policies import HUMAN, Policy, PolicyContext, make_policy
+from ..policies import HUMAN, Policy, make_policy
 from ..records import StopCode, TrialLabels
 from ..session import StepRecord
 from ..study import ASSISTED
@@ -88,8 +88,7 @@ class TrialOps:
         key = (self.state.settings.actor, trial.folder if trial is not None else None)
         if self._policy is None or self._policy[0] != key:
             seed = trial.seed if trial is not None and trial.seed is not None else 0
-            context = PolicyContext(self.engine.config.mword, seed, self.engine.rig)
-            self._policy = (key, make_policy(key[0], context))
+            self._policy = (key, make_policy(key[0], self.engine.policy_context(seed)))
         return self._policy[1]
 
     def trial_config(self) -> TrialConfig:

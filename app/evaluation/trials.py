@@ -48,7 +48,7 @@ def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = No
     from robot.sim.rig import open_sim_rig
 
     from ..engine import StopRule, TrialConfig, TrialEngine
-    from ..policies import PolicyContext, policy_factory
+    from ..policies import policy_factory
 
     config = TrialConfig(spec.mword, StopRule(max_steps=spec.max_steps), profile=spec.profile)
     factory = policy_factory(spec.policy)  # an unknown name is refused before any session exists
@@ -57,7 +57,7 @@ def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = No
         try:
             engine.start_trial(factory.name, spec.task, spec.seed, spec.out)
             # built on the trial's own settings: a stretch in metres is in this camera's pixels now
-            policy = factory(PolicyContext(engine.config.mword, spec.seed, rig))
+            policy = factory(engine.policy_context(spec.seed))
             engine.run_policy(policy, on_step=on_step)
             return engine.summary()
         finally:

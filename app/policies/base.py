@@ -16,10 +16,10 @@ from typing import Protocol, runtime_checkable
 
 from perception import MwordConfig, MwordResult
 from perception.height import HeightMeasure
-from robot.protocols import Frame
+from robot.protocols import Frame, Push
 from robot.rig import Rig
 
-from ..actions import PixelAction
+from ..actions import MIN_PUSH_FRACTION, PixelAction, executable_push
 
 
 @dataclass
@@ -35,9 +35,22 @@ class Observation:
 
 @dataclass(frozen=True)
 class PolicyContext:
+    """What a policy is built from: the trial's mWORD settings, its seed, the rig, and the trial's
+    shortening rule, so a policy that checks its proposals checks them exactly as the engine will
+    execute them (docs/ARCHITECTURE.md, "Policies")."""
+
     mword: MwordConfig
     seed: int
     rig: Rig
+    min_push_fraction: float = MIN_PUSH_FRACTION
+
+    def executable(self, action: PixelAction, frame: Frame) -> Push:
+        """The push the engine would run for `action` on `frame` (`app.actions.executable_push` with
+        this rig's table and robot check and the trial's shortening). Raises ActionError or
+        robot.protocols.TargetRefused when the engine would refuse it."""
+        return executable_push(
+            action, frame, self.rig.table, self.rig.robot.check_push, self.min_push_fraction
+        )
 
 
 @runtime_checkable

@@ -3,10 +3,10 @@ alternatives until one is a push the robot can execute.
 
 A proposal the safety checks refuse is not the end for a policy with alternatives (a stochastic
 policy draws again, mWORD takes the next block by magnitude), so the check is made here, inside
-the policy, with the engine's own `executable_push` on the rig's table and robot — as the oracle
-does — and the engine executes what it is handed unchanged. The returned action says how many
-proposals were checked (`PixelAction.tries`, recorded in the step's `action.tries`), so a session
-shows how often the first was refused.
+the policy, with the engine's own `executable_push` on the rig's table and robot and the trial's
+shortening (`PolicyContext.executable`) — as the oracle does — and the engine executes what it is
+handed unchanged. The returned action says how many proposals were checked (`PixelAction.tries`,
+recorded in the step's `action.tries`), so a session shows how often the first was refused.
 """
 
 from __future__ import annotations
@@ -17,10 +17,9 @@ from collections.abc import Iterable
 import numpy as np
 
 from robot.protocols import Frame, TargetRefused
-from robot.rig import Rig
 
-from ..actions import ActionError, PixelAction, executable_push
-from .base import Observation
+from ..actions import ActionError, PixelAction
+from .base import Observation, PolicyContext
 
 # How many draws a stochastic policy makes before it gives up and the trial ends as refused.
 MAX_DRAWS = 20
@@ -60,19 +59,19 @@ def outward(point: tuple[float, float], com: tuple[float, float]) -> tuple[float
 
 
 def first_executable(
-    candidates: Iterable[PixelAction], frame: Frame, rig: Rig, limit: int | None = None
+    candidates: Iterable[PixelAction], frame: Frame, context: PolicyContext, limit: int | None = None
 ) -> PixelAction:
-    """The first of `candidates` (at most `limit`) the engine would execute on `frame`: the engine's
-    `executable_push` with the rig's robot check (a push beyond the reach is shortened, as the
-    engine shortens it). Raises NothingExecutable when every one checked was refused, ActionError
-    when there was none to check."""
+    """The first of `candidates` (at most `limit`) the engine would execute on `frame`
+    (`PolicyContext.executable`: a push beyond the reach is shortened, as the engine shortens it).
+    Raises NothingExecutable when every one checked was refused, ActionError when there was none
+    to check."""
     tries, reason = 0, ""
     for action in candidates:
         if limit is not None and tries >= limit:
             break
         tries += 1
         try:
-            executable_push(action, frame, rig.table, rig.robot.check_push)
+            context.executable(action, frame)
         except (ActionError, TargetRefused) as error:
             reason = str(error)
             continue

@@ -42,7 +42,7 @@ class MwordPolicy:
         result = self.ranked(observation)
         if result.operation_point is None:
             raise ActionError("mWORD found no wrinkle to remove (every block has zero magnitude)")
-        return first_executable(self._candidates(observation, result), observation.frame, self.context.rig)
+        return first_executable(self._candidates(observation, result), observation.frame, self.context)
 
 
 POLICY = MwordPolicy

@@ -14,9 +14,8 @@ import numpy as np
 from perception.errors import ConfigError
 from robot.geometry import project_points
 from robot.protocols import Frame, TargetRefused
-from robot.rig import Rig
 
-from ..actions import ActionError, PixelAction, executable_push
+from ..actions import ActionError, PixelAction
 from .base import Observation, PolicyContext
 
 
@@ -30,7 +29,7 @@ class OraclePolicy:
             raise ConfigError(
                 "the oracle policy knows the simulated mesh: it runs on the simulated world only"
             )
-        self.rig: Rig = context.rig
+        self.context, self.rig = context, context.rig
         self.world = context.rig.world
         self.planner = MeshOracle(self.world.config)
 
@@ -40,9 +39,7 @@ class OraclePolicy:
         image is refused, and the mesh reaches where the camera does not once the cloth slides to the
         edge of the view; a push beyond the reach is shortened)."""
         try:
-            push = executable_push(
-                self._action(start, end, frame), frame, self.rig.table, self.rig.robot.check_push
-            )
+            push = self.context.executable(self._action(start, end, frame), frame)
         except (ActionError, TargetRefused):
             return None
         return np.asarray(push.end[:2], float)

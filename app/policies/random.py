@@ -44,7 +44,7 @@ class RandomPolicy:
     def decide(self, observation: Observation) -> PixelAction:
         if observation.result is None:
             raise ActionError(f"no cloth to push: {observation.problem}")
-        return first_executable(self._draws(observation), observation.frame, self.context.rig, MAX_DRAWS)
+        return first_executable(self._draws(observation), observation.frame, self.context, MAX_DRAWS)
 
 
 POLICY = RandomPolicy
