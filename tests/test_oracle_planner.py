@@ -9,7 +9,7 @@ from perception import analyze
 from robot.protocols import TargetRefused
 from robot.sim import SimWorld, mesh
 from robot.sim.camera import SimCamera
-from robot.sim.oracle import MeshOracle, rigid_fit
+from robot.sim.oracle import MeshOracle, choose_index, rigid_fit
 from robot.sim.tasks import load_task
 
 SEED = 5
@@ -90,3 +90,39 @@ def test_the_oracle_scores_only_the_cloth_the_camera_sees():
         ratios.append(oracle.score(world.get_state(), *away) / analyze(camera.read().image).coverage)
     camera.close()
     assert ratios[1] == pytest.approx(ratios[0], rel=0.02)
+
+
+def test_a_push_run_from_a_shared_press_and_drag_is_the_push_run_alone():
+    """The oracle presses once per start and runs the drag steps a vertex's short and long push
+    have in common once. The short push runs its own controls from the saved press: bit for bit
+    the push alone. The long one ran those steps along the short's line, whose targets differ in
+    the last bits, and this cloth is chaotic (a 1e-12 m shift of a drag's end moves vertices 7 mm
+    by its end, dev seed 5), so it must match in what the oracle scores: coverage."""
+    world = SimWorld()
+    load_task(world, "easy", SEED)
+    state = world.get_state()
+    oracle = MeshOracle(world.config)
+    short, long = list(islice(oracle.proposals(world.cloth_vertices()), 2))
+    assert np.allclose(short[0], long[0]) and not np.allclose(short[1], long[1])
+    alone = []
+    for start, end in (short, long):
+        world.set_state(state)
+        world.drag(world.press(start), np.array([start, end]))
+        alone.append(world.cloth_vertices())
+    (short_coverage, short_state, _), (long_coverage, _, _) = oracle._dragged(state, [short, long])
+    world.set_state(short_state)
+    assert np.array_equal(world.cloth_vertices(), alone[0])
+    triangles, center, extent = (
+        mesh.triangles(world.model),
+        world.config.cloth_center,
+        world.config.view_extent,
+    )
+    assert short_coverage == mesh.top_coverage(alone[0], triangles, center, extent)
+    assert long_coverage == pytest.approx(mesh.top_coverage(alone[1], triangles, center, extent), rel=0.003)
+
+
+def test_near_ties_on_coverage_go_to_the_lower_wrinkle_height():
+    coverages, heights = [0.950, 0.9495, 0.90], [0.006, 0.002, 0.0]
+    assert choose_index(coverages, heights) == 1, "within the tie, the flatter cloth"
+    assert choose_index(coverages, heights, tie=0.0001) == 0, "beyond it, coverage decides"
+    assert choose_index([0.90, 0.96], [0.0, 0.01]) == 1, "height never outweighs a real coverage gain"

@@ -220,7 +220,7 @@ def test_the_sim_never_commands_a_pose_outside_the_workspace_or_below_the_table(
     drags = []
     original = world.press_drag_lift
     world.press_drag_lift = lambda start, end, speed: drags.append((start, end)) or [(*end, REST_Z)]
-    world.simulate, simulate = (lambda seconds: None), world.simulate
+    world.settle, settle = (lambda seconds: 0.0), world.settle
     try:
         push = longest_allowed_push(
             robot.check_push, to_world(pixel_action(click, angle, stretch), frame, world.config.table)
@@ -231,7 +231,7 @@ def test_the_sim_never_commands_a_pose_outside_the_workspace_or_below_the_table(
         assert not drags
         return
     finally:
-        world.press_drag_lift, world.simulate = original, simulate
+        world.press_drag_lift, world.settle = original, settle
     event("pushed" if push.distance == push.requested_distance else "pushed, shortened")
     ((start, end),) = drags
     z = world.config.table.finger_center_z

@@ -95,3 +95,9 @@ def footprint_centre(vertices: np.ndarray) -> np.ndarray:
 def height_std(vertices: np.ndarray) -> float:
     """Spread of vertex heights (m): 0 for flat cloth, grows with wrinkle height."""
     return float(np.std(vertices[:, 2]))
+
+
+def height_rms(vertices: np.ndarray, rest_z: float) -> float:
+    """RMS height (m) of the vertices above where they lie on flat cloth (`rest_z`): the mesh's
+    own wrinkle height, what perception/height.py measures from depth, without rendering."""
+    return float(np.sqrt(np.mean(np.maximum(vertices[:, 2] - rest_z, 0.0) ** 2)))

@@ -4,11 +4,18 @@ Candidates come from where the cloth is against where it should be: the flat clo
 fitted rigidly (2D Kabsch: rotation + translation) to the current vertices, and the vertices
 farthest from their fitted flat positions are pushed toward them, each at two lengths. Each
 candidate is executed on a private copy of the world (a second `SimWorld` of the same config,
-restored with `set_state`) exactly as `SimRobot.push` runs it — press–drag–lift, then 0.2 s of
-settling — and scored by the mesh's top-view coverage inside the camera's view (`mesh.top_coverage`),
-what the trial's rC measures. Once the cloth has slid off-centre a drag back toward the middle
-joins the candidates. The live world is only read. A greedy farthest-vertex rule without the
-lookahead stalls at rC 0.94–0.98.
+restored with `set_state`) exactly as `SimRobot.push` runs it — press–drag–lift, then settling
+until still — and scored by the mesh's top-view coverage inside the camera's view (`mesh.top_coverage`),
+what the trial's rC measures; candidates within `COVERAGE_TIE` of the best are told apart by
+wrinkle height (the mesh's `height_rms`), the second measure a trial records. Once the cloth has
+slid off-centre a drag back toward the middle joins the candidates. The live world is only read.
+A greedy farthest-vertex rule without the lookahead stalls at rC 0.94–0.98.
+
+Throughput (bench/sim.py: 12.4 s a plan before): the candidates from one vertex share its press
+and the steps their drags have in common (pressed and dragged once, saved, the rest of each
+drag run from there: what running each push alone gives, to rounding), and
+all are scored at the drag's end with the finger still down; only the `SCREENED` best are then
+lifted, settled and scored again for the choice.
 """
 
 from __future__ import annotations
@@ -20,12 +27,16 @@ import numpy as np
 from ..protocols import TargetRefused
 from . import mesh
 from .model import SimConfig
-from .world import SimWorld
+from .robot import SETTLE_S
+from .world import Press, SimWorld
 
-SETTLE_AFTER_PUSH_S = 0.2  # what SimRobot.push simulates after press_drag_lift
 MIN_SPACING = 0.05  # m between the vertices candidates start from
 MIN_PUSH, MAX_PUSH = 0.03, 0.12  # m
 LENGTH_FACTORS = (1.0, 1.6)  # push length per displacement; the cloth follows a drag by ~90 %
+COVERAGE_TIE = 0.002  # relative coverage (share of the flat cloth's) within which height decides
+# candidates settled and scored again: the lift leaves the cloth within ~0.002 rC of where it
+# settles on easy (dev seeds 1, 2), more on a hard flap still sliding
+SCREENED = 2
 BACK_OFF = 0.01  # m the press starts behind the vertex, so the ball covers it and cloth behind it
 Fit = Callable[[np.ndarray, np.ndarray], "np.ndarray | None"]  # (start, end) -> end the robot runs, or None
 
@@ -39,6 +50,14 @@ def rigid_fit(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     return (source - source_mean) @ rotation.T + target_mean
 
 
+def choose_index(coverages: list[float], heights: list[float], tie: float = COVERAGE_TIE) -> int:
+    """The candidate with the best relative coverage, or, among those within `tie` of it, the one
+    with the lowest wrinkle height: rC first, height second (issue 25)."""
+    best = max(coverages)
+    near = [i for i, coverage in enumerate(coverages) if coverage >= best - tie]
+    return min(near, key=lambda i: (heights[i], -coverages[i]))
+
+
 class MeshOracle:
     def __init__(self, config: SimConfig, candidates: int = 6, drag_speed: float = 0.25) -> None:
         self.config = config
@@ -46,6 +65,7 @@ class MeshOracle:
         self.drag_speed = drag_speed
         self.rest = config.rest_positions()
         self._lookahead: tuple[SimWorld, np.ndarray] | None = None  # built on first use: a second model
+        self.flat_coverage = float("nan")  # m², set with the private copy
 
     def proposals(self, vertices: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Candidate (start_xy, end_xy) finger-centre pushes for the cloth in `vertices`, the most
@@ -87,6 +107,7 @@ class MeshOracle:
         if self._lookahead is None:
             world = SimWorld(self.config)
             self._lookahead = (world, mesh.triangles(world.model))
+            self.flat_coverage = self._coverage(world)  # built flat: what rC is relative to
         return self._lookahead
 
     def score(self, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
@@ -94,13 +115,64 @@ class MeshOracle:
         copy from `state`: the trial's rC is measured by the camera, so cloth pushed out of view
         must count as lost (scored over the whole table, hard seed 18 slid its cloth out of view
         and ended at rC 0.76 while the mesh said 0.97)."""
-        world, triangles = self._private_world()
+        world, _ = self._private_world()
         world.set_state(state)
         world.press_drag_lift(start, end, speed=self.drag_speed)
-        world.simulate(SETTLE_AFTER_PUSH_S)
+        world.settle(SETTLE_S)
+        return self._coverage(world)
+
+    def _coverage(self, world: SimWorld) -> float:
+        _, triangles = self._private_world()
         return mesh.top_coverage(
             world.cloth_vertices(), triangles, self.config.cloth_center, self.config.view_extent
         )
+
+    def _dragged(
+        self, state: np.ndarray, pushes: list[tuple[np.ndarray, np.ndarray]]
+    ) -> list[tuple[float, np.ndarray, Press]]:
+        """Each push run on the private copy from `state` up to the drag's end (the finger still
+        down): the coverage then, the state and the press to lift from. Pushes from one start
+        along one line (a vertex's lengths) share the press and the drag's common steps."""
+        world, _ = self._private_world()
+        dragged: list[tuple[float, np.ndarray, Press] | None] = [None] * len(pushes)
+        lines: dict[tuple[float, ...], list[int]] = {}
+        for i, (start, end) in enumerate(pushes):
+            direction = (end - start) / max(float(np.linalg.norm(end - start)), 1e-12)
+            lines.setdefault(tuple(np.round([*start, *direction], 9)), []).append(i)
+        for line in lines.values():
+            line.sort(key=lambda i: float(np.linalg.norm(pushes[i][1] - pushes[i][0])))
+            start = pushes[line[0]][0]
+            world.set_state(state)
+            pressed = world.press(start)
+            done = 0  # drag steps the saved state has run
+            shared = world.get_state()
+            for order, i in enumerate(line):
+                path = np.array([start, pushes[i][1]])
+                last = world.drag_steps(float(np.linalg.norm(path[1] - path[0])), self.drag_speed)
+                if order:
+                    world.set_state(shared)
+                world.drag(pressed, path, self.drag_speed, steps=(done, last - 1))
+                shared, done = world.get_state(), last - 1  # common to every longer push
+                world.drag(pressed, path, self.drag_speed, steps=(done, last))
+                dragged[i] = (self._coverage(world), world.get_state(), pressed)
+        return [outcome for outcome in dragged if outcome is not None]
+
+    def choose(self, state: np.ndarray, pushes: list[tuple[np.ndarray, np.ndarray]]) -> int:
+        """Index of the push to send: screened on coverage at the drag's end, the `SCREENED` best
+        lifted and settled, then the best coverage, the lower wrinkle height among near-ties
+        (`choose_index`)."""
+        world, _ = self._private_world()
+        dragged = self._dragged(state, pushes)
+        finalists = [int(i) for i in np.argsort([-coverage for coverage, _, _ in dragged])[:SCREENED]]
+        coverages, heights = [], []
+        for i in finalists:
+            _, after, pressed = dragged[i]
+            world.set_state(after)
+            world.lift_home(pressed)
+            world.settle(SETTLE_S)
+            coverages.append(self._coverage(world) / self.flat_coverage)
+            heights.append(mesh.height_rms(world.cloth_vertices(), float(self.rest[0, 2])))
+        return finalists[choose_index(coverages, heights)]
 
     def plan(self, world: SimWorld, fit: Fit = lambda start, end: end) -> tuple[np.ndarray, np.ndarray]:
         """The best of `candidates` pushes (start_xy, end_xy) for the live `world`'s cloth, and of
@@ -124,5 +196,4 @@ class MeshOracle:
             pushes.append((recentre[0], np.asarray(fitted, float)))
         if not pushes:
             raise TargetRefused("every candidate push of the mesh oracle is one the robot refuses")
-        scores = [self.score(state, s, e) for s, e in pushes]
-        return pushes[int(np.argmax(scores))]
+        return pushes[self.choose(state, pushes)]

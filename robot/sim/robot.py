@@ -19,7 +19,10 @@ from ..workspace import PandaReach, PushGuard, Workspace
 from .world import SimExploded, SimWorld
 
 LIFT = 0.05
-SETTLE_S = 0.2  # s the cloth rests after a push before the camera sees it
+# s the cloth rests at most after a push before the camera sees it: it rests until it is still
+# (`SimWorld.settle`), on easy pushes 0–24 steps; the cap keeps the old worst case, a fixed 0.12 s
+# lift then 0.2 s of rest, now that the lift ends once the finger is clear of the cloth.
+SETTLE_S = 0.3
 
 
 class SimRobot:
@@ -63,7 +66,7 @@ class SimRobot:
             )
             stopped = self.estopped()
             if not stopped:  # after an e-stop the push ends once the finger is up: no settling
-                self.world.simulate(SETTLE_S)
+                self.world.settle(SETTLE_S)
             self.world.check_sane()
             self._state = "stopped (e-stop)" if stopped else "idle"
             end = path[-1]  # where the drag ended: where the e-stop caught the finger, if it did

@@ -43,7 +43,7 @@ from .world import SimExploded, SimWorld
 
 TaskName = Literal["flat"] | TrialTask  # "flat": the reference the trial tasks are measured against
 TASKS: tuple[TaskName, ...] = ("flat", *TRIAL_TASKS)
-BUILDER_VERSION = 5
+BUILDER_VERSION = 6
 # Each seed draws the relative coverage its crumpling aims at (uniform in the range); strokes are
 # drawn until the cloth is there, `MAX_STROKES` are kept or `ATTEMPTS` drawn.
 TARGET_RC = {"easy": (0.76, 0.86), "hard": (0.66, 0.76)}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -24,6 +25,20 @@ from .model import SimConfig, build_xml
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 CLEARANCE = 0.01  # m of air between the finger and the highest cloth point when moving above it
 TOUCH_GAP = 0.002  # m of air under the finger where a press starts
+# m/s: RMS vertex speed below which the cloth counts as at rest (`settle`). Measured after oracle
+# pushes on dev seeds (easy 1, 2, hard 1): stopping there left the coverage within 0.002 of where
+# 0.8 s more settling took it, as close as the fixed 0.2 s settle it replaces, and took 0–24 steps
+# on easy instead of 25 (a flap still sliding on hard takes longer, up to the cap).
+STILL_SPEED = 0.005
+
+
+@dataclass(frozen=True)
+class Press:
+    """A finger pressed on the cloth by `SimWorld.press`, for `SimWorld.drag_lift`."""
+
+    above: float  # finger-centre height clear of the cloth before the press: where the lift goes
+    lowest_z: float  # the finger centre's lowest z during the press
+    completed: bool  # False if the e-stop ended the press: no drag follows
 
 
 class SimExploded(MwordError, RuntimeError):
@@ -56,6 +71,8 @@ class SimWorld:
         self.version = 0  # bumped by every change of the physics state: lets the camera skip re-renders
         self.reader_waiting = threading.Event()  # set by a renderer blocked on `lock` (see simulate)
         self.last_lowest_z = float("nan")  # finger-centre lowest z of the last press_drag_lift
+        self._vertex_dofs = self.model.jnt_dofadr[self._vertex_joints]
+        self._ball = self.model.geom("ball").id
         self.reset_flat()
 
     # --- state ---------------------------------------------------------------------------
@@ -126,10 +143,13 @@ class SimWorld:
         seconds: float,
         on_step: Callable[[int], None] | None = None,
         until: threading.Event | None = None,
+        done: Callable[[], bool] | None = None,
     ) -> bool:
         """Advance physics; `on_step(i)` may change controls before each step. Once `until` is
         set no further step starts (the one running finishes), so an e-stop ends the motion
-        within one physics step. True if every step ran.
+        within one physics step. `done()`, asked before each step, ends the motion early when
+        what it waits for has happened (`settle`, the lift). True if every step ran or `done`
+        ended it, False if `until` did.
 
         Ends with mj_forward so positions, contacts and renders describe the state reached
         (after mj_step they lag it by one step), exactly as after `set_state`.
@@ -139,6 +159,8 @@ class SimWorld:
         for i in range(steps):
             if until is not None and until.is_set():
                 completed = False
+                break
+            if done is not None and done():
                 break
             with self.lock:
                 if on_step is not None:
@@ -151,6 +173,28 @@ class SimWorld:
             mujoco.mj_forward(self.model, self.data)
             self.version += 1
         return completed
+
+    def cloth_speed(self) -> float:
+        """RMS speed of the cloth's vertices (m/s): the square root of their mean kinetic energy
+        per unit mass."""
+        with self.lock:
+            velocities = self.data.qvel[self._vertex_dofs].reshape(-1, 3)
+            return float(np.sqrt((velocities**2).sum(axis=1).mean()))
+
+    def settle(self, max_seconds: float, still_speed: float = STILL_SPEED) -> float:
+        """Let the cloth rest until its RMS vertex speed is below `still_speed` or `max_seconds`
+        have passed, whichever is first; returns the simulated seconds. A fixed settle wastes
+        physics steps on cloth that stopped moving and ends on cloth still sliding; this one is
+        the same for every policy (it watches only the cloth)."""
+        start = self.data.time
+        self.simulate(max_seconds, done=lambda: self.cloth_speed() < still_speed)
+        return float(self.data.time - start)
+
+    def finger_touches(self) -> bool:
+        """True if the finger's ball is in contact with anything (cloth or table)."""
+        with self.lock:
+            contacts = self.data.contact[: self.data.ncon]
+            return bool(np.any((contacts.geom[:, 0] == self._ball) | (contacts.geom[:, 1] == self._ball)))
 
     def teleport_finger(self, position: tuple[float, float, float] | np.ndarray) -> None:
         with self.lock:
@@ -206,8 +250,14 @@ class SimWorld:
         `honour_stop` is False (the task builder: a state it builds must be the whole recipe, never
         a stopped half). The task builder's curved drags (twists) use the polyline."""
         path_xy = np.asarray(path_xy, float).reshape(-1, 2)
-        start_xy = path_xy[0]
-        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
+        pressed = self.press(path_xy[0], press_time, honour_stop)
+        return self.drag_lift(pressed, path_xy, speed, lift_time, honour_stop)
+
+    def press(self, start_xy: np.ndarray, press_time: float = 0.15, honour_stop: bool = True) -> Press:
+        """The first part of `press_drag_path`: the finger lands at `start_xy` and presses. The
+        mesh oracle presses once per start point, saves the state and drags every candidate from
+        there (`drag_lift`), as if each had pressed on its own: the press does not depend on
+        where the drag goes."""
         stop = self.stop_requested if honour_stop else None
         above = self.clear_height()
         self.teleport_finger((start_xy[0], start_xy[1], self.touch_height(start_xy)))
@@ -220,27 +270,84 @@ class SimWorld:
         def track(_: int) -> None:
             lowest[0] = min(lowest[0], float(self.data.qpos[z_index]))
 
-        drag_steps = max(1, int(lengths[-1] / speed / self.model.opt.timestep))
+        completed = self.simulate(press_time, track, stop)
+        return Press(above, min(lowest[0], float(self.finger_position()[2])), completed)
+
+    def drag_lift(
+        self,
+        pressed: Press,
+        path_xy: np.ndarray,
+        speed: float = 0.25,
+        lift_time: float = 0.12,
+        honour_stop: bool = True,
+    ) -> list[tuple[float, float, float]]:
+        """The rest of `press_drag_path` after `press`: `drag`, then `lift_home`."""
+        sampled = self.drag(pressed, path_xy, speed, honour_stop)
+        self.lift_home(pressed, lift_time)
+        return sampled
+
+    def drag_steps(self, length: float, speed: float = 0.25) -> int:
+        """Physics steps a drag of `length` m takes at `speed` m/s: the finger's target moves
+        `speed` × timestep a step, the last step to the end."""
+        return max(1, int(np.ceil(length / (speed * self.model.opt.timestep) - 1e-9)))
+
+    def drag(
+        self,
+        pressed: Press,
+        path_xy: np.ndarray,
+        speed: float = 0.25,
+        honour_stop: bool = True,
+        steps: tuple[int, int | None] = (0, None),
+    ) -> list[tuple[float, float, float]]:
+        """Drag the pressed finger along `path_xy` (K, 2) — its first point is where it pressed —
+        and hold it there; returns the finger path sampled along the drag.
+
+        `steps` (first, end) runs only those steps of the drag (end None: to its end). The target
+        moves at exactly `speed`, so a shorter drag along the same line is the longer one's first
+        steps but its last: the mesh oracle runs their common steps once."""
+        path_xy = np.asarray(path_xy, float).reshape(-1, 2)
+        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
+        stop = self.stop_requested if honour_stop else None
+        lowest = [pressed.lowest_z]
+        z_index = self._finger_qpos + 2
+        step_length = speed * self.model.opt.timestep
+        first, end = steps[0], self.drag_steps(lengths[-1], speed) if steps[1] is None else steps[1]
         sampled: list[tuple[float, float, float]] = []
 
         def ramp(i: int) -> None:
-            track(i)
-            along = lengths[-1] * min(1.0, (i + 1) / drag_steps)
+            lowest[0] = min(lowest[0], float(self.data.qpos[z_index]))
+            along = min(float(lengths[-1]), step_length * (first + i + 1))
             self.data.ctrl[0] = np.interp(along, lengths, path_xy[:, 0])
             self.data.ctrl[1] = np.interp(along, lengths, path_xy[:, 1])
-            if i % 5 == 0:
+            if (first + i) % 5 == 0:
                 sampled.append(_xyz(self.data.qpos[self._finger_qpos : self._finger_qpos + 3]))
 
-        if self.simulate(press_time, track, stop):
-            self.simulate(drag_steps * self.model.opt.timestep, ramp, stop)
+        if pressed.completed and end > first:
+            self.simulate((end - first) * self.model.opt.timestep, ramp, stop)
         self.last_lowest_z = min(lowest[0], float(self.finger_position()[2]))
         sampled.append(_xyz(self.finger_position()))
-        with self.lock:  # hold x, y where the finger is (an e-stopped drag does not run on), lift
-            self.data.ctrl[0:2] = self.finger_position()[:2]
-            self.data.ctrl[2] = above
-        self.simulate(lift_time)
-        self.teleport_finger(self.config.home)
         return sampled
+
+    def lift_home(self, pressed: Press, lift_time: float = 0.12) -> None:
+        """Hold x, y where the finger is (an e-stopped drag does not run on), lift it clear of the
+        cloth (`_lift`), teleport it home."""
+        with self.lock:
+            self.data.ctrl[0:2] = self.finger_position()[:2]
+            self.data.ctrl[2] = pressed.above
+        self._lift(lift_time)
+        self.teleport_finger(self.config.home)
+
+    def _lift(self, max_seconds: float) -> None:
+        """Raise the finger (its z target already set) until it touches nothing and its ball is
+        above the cloth under it, at most `max_seconds`; the rest of the way home is free air, a
+        teleport like every move above the cloth. A fixed 0.12 s lift spent about 11 of its 15
+        steps with the finger in the air."""
+
+        def clear() -> bool:
+            position = self.finger_position()
+            return not self.finger_touches() and position[2] > self.touch_height(position[:2])
+
+        self.simulate(max_seconds, done=clear)
 
     def fold_corner(
         self, corner: int, landing_xy: np.ndarray, height: float = 0.08, seconds: float = 1.2
