@@ -169,6 +169,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         args.baseline,
         Path(args.sessions),
         _profile(args),
+        args.repeats,
     )
     workers = default_workers(args.workers)
     # A stop from a job scheduler or `kill` ends the bench like Ctrl-C: the queue is cancelled and the
@@ -420,6 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=False,
         metavar="ADDRESS",
         help="run the trials as Ray tasks: a local Ray instance, or the cluster at ADDRESS",
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        metavar="K",
+        help="runs of each stochastic policy (random, outward-random) per task and seed, paired on their "
+        "mean (default 1)",
     )
     p.add_argument("--out", default="out/bench", metavar="DIR", help="results; a rerun resumes the rest")
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="human sessions to join")

@@ -227,6 +227,7 @@ def test_a_failing_trial_is_recorded_as_failed_and_the_others_go_on(tmp_path):
         (["bench", "--seeds", "0-99999999999"], "more than 1,000,000 seeds"),
         (["bench", "--policies", "mword,mword"], "mword given more than once"),
         (["bench", "--workers", "-1"], "--workers -1"),
+        (["bench", "--repeats", "0"], "--repeats 0"),
         (["bench", "--policies", "mword,random", "--baseline", "human"], "--baseline human is not among"),
         (["trial", "--seed", "-1"], "seed -1"),
     ],
@@ -357,3 +358,26 @@ def test_a_long_seed_range_parses_in_linear_time():
     code = "from app.evaluation.bench import parse_seeds; print(len(parse_seeds('0-100000,200000-300000')))"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.stdout.strip() == "200002", done.stderr[-2000:]
+
+
+def test_repeats_run_only_stochastic_policies_again_under_distinct_replicates_and_resume(tmp_path, capsys):
+    """--repeats 2: random (stochastic) runs seed 0 twice, as replicates 1 and 2 with their own
+    random streams; mword (deterministic) once, unlabelled. A rerun finds all three done."""
+    argv = bench(tmp_path / "out", tmp_path / "none", "--seeds", "0", "--repeats", "2", "--workers", "2")
+    assert main(argv) == 0
+    sessions = tmp_path / "out" / "sessions"
+    assert sorted(p.name for p in sessions.iterdir()) == [
+        "mword-easy-seed0",
+        "random-easy-seed0-rep1",
+        "random-easy-seed0-rep2",
+    ]
+    headers = {p.name: load_session(p).header for p in sessions.iterdir()}
+    assert [headers[f"random-easy-seed0-rep{r}"].replicate for r in (1, 2)] == [1, 2]
+    assert headers["mword-easy-seed0"].replicate is None
+    pushes = [load_session(sessions / f"random-easy-seed0-rep{r}").steps[1].pixels for r in (1, 2)]
+    assert pushes[0] != pushes[1], "each replicate draws its own pushes"
+    assert "ran K = 2 times" in (tmp_path / "out" / "results.md").read_text(encoding="utf-8")
+    capsys.readouterr()
+    plan = BenchPlan.parse("mword,random", "easy", "0", tmp_path / "out", 1, "random", None, repeats=2)
+    done, todo = resume(plan)
+    assert len(done) == 3 and not todo

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from app.evaluation.analysis import compare, comparisons, human_pairs, pair_arms
+from app.evaluation.analysis import RC, compare, comparisons, human_pairs, pair_arms, seed_means
 from app.evaluation.report import BenchReport, FailedTrial, Skipped, write_reports
 from app.evaluation.results import TrialResult
 from app.evaluation.stats import mean_ci, paired_difference, success_rate, time_to_criterion
@@ -313,3 +313,25 @@ def test_the_wrinkle_height_is_compared_lower_is_better_beside_rc():
         and "mword beats outward-random on easy in wrinkle height" in height.verdict()
     )
     assert len(found) == 2 and height.p >= height.difference.p_value  # one Holm family of both
+
+
+def test_replicates_of_a_seed_are_one_unit_paired_on_their_mean(tmp_path):
+    """`--repeats K`: a stochastic policy's K runs on a seed pair with the other arm's one run
+    through their mean; counting each replicate as a pair would multiply n by K (and shrink p)."""
+    rows = [trial("mword", "easy", s, [0.8, 0.95]) for s in range(4)]
+    rows += [
+        trial("random", "easy", s, [0.8, rc], replicate=r, session=f"/s/random-{s}-{r}")
+        for s in range(4)
+        for r, rc in ((1, 0.90), (2, 0.93), (3, 0.99))
+    ]
+    assert seed_means(rows, "random", "easy", RC) == {s: pytest.approx(0.94) for s in range(4)}
+    comparison = compare(rows, "mword", "random", "easy")
+    assert comparison is not None and comparison.seeds == (0, 1, 2, 3) and comparison.difference.n == 4
+    assert comparison.difference.difference.mean == pytest.approx(0.01)
+    report = BenchReport(
+        ("mword", "random"), ("easy",), tuple(range(4)), 8, 0.99, "random", tuple(rows), (), (), repeats=3
+    )
+    write_reports(report, tmp_path, plot=False)
+    table = (tmp_path / "results.md").read_text(encoding="utf-8")
+    assert "stochastic policies (random) ran K = 3 times" in table
+    assert "| random (n=12) |" in table  # the table counts every run

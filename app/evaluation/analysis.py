@@ -152,12 +152,16 @@ def format_p(p: float) -> str:
     return "p < 0.0001" if p < 1e-4 else f"p = {p:.4f}"
 
 
-def _bench(results: Sequence[TrialResult], policy: str, task: str) -> dict[int, TrialResult]:
-    return {
-        r.seed: r
-        for r in results
-        if r.source == "bench" and r.policy == policy and r.task == task and r.seed is not None
-    }
+def seed_means(results: Sequence[TrialResult], policy: str, task: str, metric: Metric) -> dict[int, float]:
+    """The policy's bench `metric` on `task` per seed, the mean over the seed's replicates
+    (`mword bench --repeats`): a stochastic policy's runs on one seed are one unit of the paired
+    design, not several. Runs without the measure do not count; a seed with none is left out."""
+    values: dict[int, list[float]] = {}
+    for r in results:
+        if r.source == "bench" and r.policy == policy and r.task == task and r.seed is not None:
+            if (value := metric.value(r)) is not None:
+                values.setdefault(r.seed, []).append(float(value))
+    return {seed: sum(v) / len(v) for seed, v in values.items()}
 
 
 def _same_start(a: TrialResult, b: TrialResult) -> bool:
@@ -214,19 +218,22 @@ def compare(
     """a's improvement over b in `metric` over the units where both were measured; b may be a
     human arm. `failed` lists (policy, task, seed) trials that crashed: their seeds are named, not
     silently dropped."""
+    seeds: tuple[int | None, ...]
     if b == HUMAN:
         pairs = human_pairs(results, a, task)
+        pairs = [(x, y) for x, y in pairs if metric.value(x) is not None and metric.value(y) is not None]
+        ours = [float(metric.value(x) or 0.0) for x, _ in pairs]
+        theirs = [float(metric.value(y) or 0.0) for _, y in pairs]
+        seeds = tuple(second.seed for _, second in pairs)
     else:
-        first, second = _bench(results, a, task), _bench(results, b, task)
-        pairs = [(first[seed], second[seed]) for seed in sorted(first.keys() & second.keys())]
-    pairs = [(x, y) for x, y in pairs if metric.value(x) is not None and metric.value(y) is not None]
-    if not pairs:
+        first, second = seed_means(results, a, task, metric), seed_means(results, b, task, metric)
+        common = sorted(first.keys() & second.keys())
+        ours, theirs, seeds = [first[s] for s in common], [second[s] for s in common], tuple(common)
+    if not seeds:
         return None
-    ours, theirs = ([float(metric.value(r) or 0.0) for r in side] for side in zip(*pairs, strict=True))
     difference = (
         paired_difference(ours, theirs) if metric.higher_is_better else paired_difference(theirs, ours)
     )
-    seeds = tuple(second.seed for _, second in pairs)
     unpaired = tuple(
         f"seed {seed}: {policy} failed"
         for policy, where, seed in sorted(failed, key=lambda f: (f[2], f[0]))

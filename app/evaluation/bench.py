@@ -86,6 +86,7 @@ class BenchPlan:
     baseline: str = "outward-random"  # the strongest image-only baseline: the headline comparison
     human_root: Path | None = None
     profile: Profile = Profile("default", MwordConfig())  # perception settings for every trial
+    repeats: int = 1  # runs of each stochastic policy per task and seed; the others run once
 
     @classmethod
     def parse(
@@ -98,6 +99,7 @@ class BenchPlan:
         baseline: str,
         human_root: Path | None,
         profile: Profile = Profile("default", MwordConfig()),
+        repeats: int = 1,
     ) -> BenchPlan:
         from ..policies import available_policies
 
@@ -111,17 +113,30 @@ class BenchPlan:
             baseline,
             human_root,
             profile,
+            repeats,
         )
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
             raise ConfigError(f"--max-steps {self.max_steps}: a trial needs at least 1 step")
+        if self.repeats < 1:
+            raise ConfigError(f"--repeats {self.repeats}: run each stochastic policy at least once per seed")
         if len(self.policies) > 1 and self.baseline not in self.policies:
             raise ConfigError(f"--baseline {self.baseline} is not among --policies {','.join(self.policies)}")
 
     @property
     def target(self) -> float:
         return StopRule().target_relative_coverage
+
+    def replicates(self, policy: str) -> tuple[int | None, ...]:
+        """The replicate labels a policy runs each seed under: 1…K for a stochastic policy when
+        --repeats K > 1, else one unlabelled run (a deterministic policy repeated would only
+        repeat itself)."""
+        from ..policies import policy_factory
+
+        if self.repeats > 1 and policy_factory(policy).stochastic:
+            return tuple(range(1, self.repeats + 1))
+        return (None,)
 
     def specs(self) -> list[TrialSpec]:
         return [
@@ -130,13 +145,15 @@ class BenchPlan:
                 t,
                 s,
                 self.max_steps,
-                self.out / "sessions" / f"{p}-{t}-seed{s}",
+                self.out / "sessions" / f"{p}-{t}-seed{s}{'' if r is None else f'-rep{r}'}",
                 mword=self.profile.mword,
                 profile=self.profile.name,
+                replicate=r,
             )
             for p in self.policies
             for t in self.tasks
             for s in self.seeds
+            for r in self.replicates(p)
         ]
 
 
@@ -167,11 +184,13 @@ def resume(plan: BenchPlan) -> tuple[list[TrialResult], list[TrialSpec]]:
                 header.seed,
                 spec.max_steps if budget is None else budget,
                 header.config.profile or "default",
+                header.replicate,
             )
-            wanted = (spec.policy, spec.task, spec.seed, spec.max_steps, spec.profile)
+            wanted = (spec.policy, spec.task, spec.seed, spec.max_steps, spec.profile, spec.replicate)
             if recorded != wanted:
                 raise ConfigError(
-                    f"{folder} holds a trial with policy, task, seed, max steps, profile {recorded}, not "
+                    f"{folder} holds a trial with policy, task, seed, max steps, profile, replicate "
+                    f"{recorded}, not "
                     f"this bench's {wanted}; use another --out"
                 )
             if is_complete(session):
@@ -245,6 +264,7 @@ def _run_locked(plan: BenchPlan, runner: Runner, progress: Progress | None) -> B
             tuple(failed),
             tuple(skipped),
             len(todo) - finished,
+            plan.repeats,
         )
 
     interrupted = False

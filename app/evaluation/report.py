@@ -85,6 +85,7 @@ class BenchReport:
     failed: tuple[FailedTrial, ...] = ()
     skipped: tuple[Skipped, ...] = ()
     pending: int = 0  # trials not (yet) run: still queued, or cancelled by Ctrl-C
+    repeats: int = 1  # runs of each stochastic policy per task and seed (--repeats)
 
     @property
     def methods(self) -> list[str]:
@@ -190,7 +191,7 @@ def table_markdown(report: BenchReport) -> str:
         "**Paired design:** every policy runs from the identical initial state per task and seed (the "
         "seeded simulated state is restored for each trial), so methods are compared seed by seed. "
         f"Seeds {seeds} ({len(report.seeds)} per task) — {seed_set(report.seeds)} —, at most {budget} "
-        f"steps, criterion rC > {target}. "
+        f"steps, criterion rC > {target}. {_repeats_text(report)}"
         "Human sessions recorded in the console join by task and seed, every one of them (each pairs with "
         "the other arm of its side-by-side pair, else the bench's trial on its seed), scored over the "
         f"same {budget}-step budget; incomplete ones are listed, not counted.",
@@ -288,6 +289,19 @@ def _comparison_row(c: Comparison) -> str:
         f"{d.difference.mean:+.3f}{fmt_ci(d.difference.ci)} | "
         f"{d.wins} / {d.ties} / {d.losses} | {format_p(d.p_value)} | {format_p(c.p)} | "
         f"{'; '.join(c.failed) or '–'} |"
+    )
+
+
+def _repeats_text(report: BenchReport) -> str:
+    from ..policies import policy_factory
+
+    stochastic = [p for p in report.policies if policy_factory(p).stochastic]
+    if report.repeats == 1 or not stochastic:
+        return f"Every policy ran once per task and seed (K = {report.repeats}). "
+    return (
+        f"The stochastic policies ({', '.join(stochastic)}) ran K = {report.repeats} times per task and "
+        f"seed (replicates 1–{report.repeats}, each its own random stream), the others once; the "
+        "paired comparisons pair on each seed's mean over its replicates, the table counts every run. "
     )
 
 

@@ -32,6 +32,7 @@ class TrialSpec:
     sessions_root: Path = Path("sessions")
     mword: MwordConfig = MwordConfig()  # the perception profile's settings
     profile: str = "default"  # its name, recorded in the session
+    replicate: int | None = None  # which run of a stochastic policy on the seed (None: the only one)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -40,6 +41,8 @@ class TrialSpec:
             raise ConfigError(f"seed {self.seed}: seeds are whole numbers ≥ 0")
         if self.max_steps < 1:
             raise ConfigError(f"max steps {self.max_steps}: a trial needs at least 1 step")
+        if self.replicate is not None and self.replicate < 1:
+            raise ConfigError(f"replicate {self.replicate}: replicates count from 1")
 
 
 def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = None) -> dict[str, Any]:
@@ -49,15 +52,17 @@ def run_trial(spec: TrialSpec, on_step: Callable[[StepRecord], None] | None = No
 
     from ..engine import StopRule, TrialConfig, TrialEngine
     from ..policies import PolicyContext, policy_factory
+    from ..records import TrialLabels
 
     config = TrialConfig(spec.mword, StopRule(max_steps=spec.max_steps), profile=spec.profile)
     factory = policy_factory(spec.policy)  # an unknown name is refused before any session exists
     with open_sim_rig() as rig:
         engine = TrialEngine(rig, config, spec.sessions_root)
         try:
-            engine.start_trial(factory.name, spec.task, spec.seed, spec.out)
+            labels = TrialLabels(replicate=spec.replicate)
+            engine.start_trial(factory.name, spec.task, spec.seed, spec.out, labels=labels)
             # built on the trial's own settings: a stretch in metres is in this camera's pixels now
-            policy = factory(PolicyContext(engine.config.mword, spec.seed, rig))
+            policy = factory(PolicyContext(engine.config.mword, spec.seed, rig, spec.replicate))
             engine.run_policy(policy, on_step=on_step)
             return engine.summary()
         finally:

@@ -38,6 +38,7 @@ class PolicyContext:
     mword: MwordConfig
     seed: int
     rig: Rig
+    replicate: int | None = None  # a stochastic policy's run on the seed (`mword bench --repeats`)
 
 
 @runtime_checkable
@@ -51,5 +52,6 @@ class Policy(Protocol):
 
 class PolicyFactory(Protocol):
     name: str
+    stochastic: bool  # draws at random: `mword bench --repeats K` runs it K times per seed
 
     def __call__(self, context: PolicyContext) -> Policy: ...

@@ -18,6 +18,7 @@ class MwordPolicy:
     direction of the push (`direction`); distance, mapping and checks stay mWORD's."""
 
     name = "mword"
+    stochastic = False
 
     def __init__(self, context: PolicyContext) -> None:
         self.context = context

@@ -22,6 +22,7 @@ from .base import Observation, PolicyContext
 
 class OraclePolicy:
     name = "oracle"
+    stochastic = False
 
     def __init__(self, context: PolicyContext) -> None:
         from robot.sim.oracle import MeshOracle

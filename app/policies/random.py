@@ -14,10 +14,13 @@ from .fallback import MAX_DRAWS, first_executable, push_along, stretch_distance_
 
 class RandomPolicy:
     name = "random"
+    stochastic = True
 
     def __init__(self, context: PolicyContext) -> None:
         self.context = context
-        self.rng = np.random.default_rng(context.seed)  # one stream for the whole trial
+        # one stream for the whole trial; each replicate of a seed its own
+        entropy = context.seed if context.replicate is None else [context.seed, context.replicate]
+        self.rng = np.random.default_rng(entropy)
 
     def draw(self, observation: Observation, cloth: tuple[np.ndarray, ...]) -> PixelAction | None:
         """One push from a random cloth pixel (None: this draw gives no direction)."""
