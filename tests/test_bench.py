@@ -377,6 +377,8 @@ def test_repeats_run_only_stochastic_policies_again_under_distinct_replicates_an
     pushes = [load_session(sessions / f"random-easy-seed0-rep{r}").steps[1].pixels for r in (1, 2)]
     assert pushes[0] != pushes[1], "each replicate draws its own pushes"
     assert "ran K = 2 times" in (tmp_path / "out" / "results.md").read_text(encoding="utf-8")
+    result = read_result(sessions / "mword-easy-seed0", "bench", 1)
+    assert len(result.heights_mm) == len(result.coverages) and None not in result.heights_mm
     capsys.readouterr()
     plan = BenchPlan.parse("mword,random", "easy", "0", tmp_path / "out", 1, "random", None, repeats=2)
     done, todo = resume(plan)

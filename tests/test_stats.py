@@ -335,3 +335,19 @@ def test_replicates_of_a_seed_are_one_unit_paired_on_their_mean(tmp_path):
     table = (tmp_path / "results.md").read_text(encoding="utf-8")
     assert "stochastic policies (random) ran K = 3 times" in table
     assert "| random (n=12) |" in table  # the table counts every run
+
+
+def test_the_plot_draws_the_wrinkle_height_per_step_where_depth_was_measured(tmp_path):
+    """coverage.png's middle row: heights per step when the trials carry them; the same trials
+    without depth leave that panel saying so, so the two figures must differ."""
+    from app.evaluation.report import _per_step, plot_coverage
+
+    assert _per_step([[3.0, 2.0], [4.0, 3.0, 1.0]], 3).tolist() == [[3, 2, 2, 2], [4, 3, 1, 1]]
+    plain = [trial("mword", "easy", s, [0.8, 0.9, 0.95]) for s in range(3)]
+    measured = [dataclasses.replace(r, heights_mm=(6.0, 4.0 - r.seed, 2.0)) for r in plain]
+    images = []
+    for name, rows in (("plain", plain), ("measured", measured)):
+        report = BenchReport(("mword",), ("easy",), (0, 1, 2), 8, 0.99, "mword", tuple(rows), (), ())
+        plot_coverage(report, tmp_path / f"{name}.png")
+        images.append((tmp_path / f"{name}.png").read_bytes())
+    assert images[0] != images[1]

@@ -1,5 +1,6 @@
 """The bench's files: results.csv (one row per trial), results.md (Table I plus intervals and paired
-tests) and coverage.png (mean rC per step with CI bands, and the reached-by-step curve).
+tests) and coverage.png (mean rC and wrinkle height per step with CI bands, and the reached-by-step
+curve).
 
 The markdown is computed from the same TrialResult objects the CSV rows are written from, so its
 numbers are the CSV's, rounded.
@@ -12,6 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -311,9 +313,28 @@ def _seed_text(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
+def _per_step(values: Sequence[Sequence[float] | np.ndarray], budget: int) -> np.ndarray:
+    """(trials, budget + 1): each trial's values per step, a trial that stopped keeping its last."""
+    width = budget + 1
+    padded = [np.pad(np.array(v[:width]), (0, width - min(len(v), width)), mode="edge") for v in values]
+    return np.array(padded)
+
+
+def _band(axis: Any, steps: np.ndarray, runs: np.ndarray, label: str, color: Any = None) -> Any:
+    """Mean per step with its 95 % bootstrap band; returns the line's colour."""
+    per_step = [mean_ci(runs[:, k]) for k in steps]
+    (line,) = axis.plot(steps, [e.mean for e in per_step], marker="o", label=label, color=color)
+    if len(runs) > 1:
+        low, high = [e.ci.low for e in per_step], [e.ci.high for e in per_step]
+        axis.fill_between(steps, low, high, color=line.get_color(), alpha=0.2)
+    return line.get_color()
+
+
 def plot_coverage(report: BenchReport, path: Path) -> None:
     """Top: mean rC per step with its 95 % bootstrap band (a trial that stopped keeps its last
-    value). Bottom: the Kaplan–Meier fraction that has met the criterion by each step."""
+    value). Middle: the mean wrinkle height per step, the same way, over the trials whose camera
+    gave depth at every step (coverage cannot see wrinkles inside the outline; the height can).
+    Bottom: the Kaplan–Meier fraction that has met the criterion by each step."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -321,53 +342,42 @@ def plot_coverage(report: BenchReport, path: Path) -> None:
     from matplotlib.ticker import MaxNLocator
 
     budget, tasks = report.max_steps, report.tasks
-    figure, axes = plt.subplots(2, len(tasks), figsize=(5.5 * len(tasks), 7.5), squeeze=False, sharex=True)
+    figure, axes = plt.subplots(3, len(tasks), figsize=(5.5 * len(tasks), 11), squeeze=False, sharex=True)
     steps = np.arange(budget + 1)
     for column, task in enumerate(tasks):
-        top, bottom = axes[0][column], axes[1][column]
+        top, middle, bottom = axes[0][column], axes[1][column], axes[2][column]
         for method in report.methods:
             rows = sorted(
                 (r for r in report.results if method_label(r) == method and r.task == task), key=trial_order
             )
             if not rows:
                 continue
-            runs = np.array(
-                [
-                    np.pad(
-                        np.array(r.coverages[: budget + 1]) / r.reference_coverage,
-                        (0, budget + 1 - min(len(r.coverages), budget + 1)),
-                        mode="edge",
-                    )
-                    for r in rows
-                ]
-            )
-            per_step = [mean_ci(runs[:, k]) for k in steps]
-            mean = np.array([e.mean for e in per_step])
-            (line,) = top.plot(steps, mean, marker="o", label=f"{method} (n={len(rows)})")
-            if len(rows) > 1:
-                top.fill_between(
-                    steps,
-                    [e.ci.low for e in per_step],
-                    [e.ci.high for e in per_step],
-                    color=line.get_color(),
-                    alpha=0.2,
-                )
+            relative = _per_step([np.array(r.coverages) / r.reference_coverage for r in rows], budget)
+            color = _band(top, steps, relative, f"{method} (n={len(rows)})")
+            measured = [r.heights_mm for r in rows if r.heights_mm and None not in r.heights_mm]
+            if measured:
+                heights = _per_step([[float(h or 0.0) for h in m] for m in measured], budget)
+                _band(middle, steps, heights, f"{method} (n={len(measured)})", color)
             curve = time_to_criterion(
                 [r.reached_step for r in rows], [r.followed_until(budget) for r in rows], budget
             ).reached_by
-            bottom.step(steps, curve, where="post", color=line.get_color(), label=method)
+            bottom.step(steps, curve, where="post", color=color, label=method)
         top.axhline(report.target, color="grey", linestyle="--", linewidth=0.8)
         top.set(title=f"{task} task", ylabel="relative coverage (mean, 95 % CI)")
+        middle.set(ylabel="wrinkle height, RMS mm (mean, 95 % CI)")
+        if not middle.lines:
+            middle.text(0.5, 0.5, "no depth: height not measured", ha="center", transform=middle.transAxes)
         bottom.set(
             xlabel="step",
             ylabel=f"reached rC > {report.target} by step",
             ylim=(-0.02, 1.02),
             xlim=(0, budget),
         )
-        for axis in (top, bottom):
+        for axis in (top, middle, bottom):
             axis.xaxis.set_major_locator(MaxNLocator(integer=True))
             axis.grid(alpha=0.3)
-            axis.legend(fontsize=8)
+            if axis.lines:
+                axis.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

@@ -45,6 +45,7 @@ class TrialResult:
     replicate: int | None = None
     # the wrinkle height of the last frame scored (None: the camera gave no depth)
     final_height_rms_mm: float | None = None
+    heights_mm: tuple[float | None, ...] = ()  # the wrinkle height per scored step, as `coverages`
 
     @property
     def refused(self) -> bool:
@@ -159,6 +160,7 @@ def session_result(
         session=str(folder),
         coverages=coverages,
         final_height_rms_mm=session.steps[len(coverages) - 1].height_rms_mm,
+        heights_mm=tuple(step.height_rms_mm for step in session.steps[: len(coverages)]),
         participant=header.participant,
         condition=header.condition,
         cloth=header.cloth,
