@@ -8,6 +8,25 @@ The sim-time / wall-time ratio says how much faster (> 1) or slower
 than real time physics runs. The model before issue 13 (main at 24c5a98, same machine):
 step 4.3 ms, render 8.7 ms, action 0.80 s, build easy 3.3 s / hard 4.8 s.
 
+Issue 25 throughput (`MUJOCO_GL=egl PYTHONPATH=$PWD python bench/sim.py`, 2 cores shared with
+other jobs, so wall times move with the load; the sim time and the physics-step counts do not):
+
+                              main 7905592 (load ~1)    lift/settle/oracle change (load ~3 / ~7)
+    press-drag-lift action    1.16 s wall, 0.82 s sim   0.95 / 0.92 s wall, 0.71 s sim
+    mesh oracle plan          12.37 s                   2.92 / 2.62 s
+    build easy / hard median  4.77 s / 12.17 s          7.03 / 11.33 s (load ~3); 11.8 / 24.9 s (~7)
+
+Physics steps (mj_step calls) for one oracle plan, then the push it chose (dev seeds, before →
+after): easy 0 564 → 218 and 102 → 79, easy 1 469 → 195 and 81 → 74, hard 0 714 → 346 and
+119 → 132 (a hard flap still sliding settles up to the 0.3 s cap). Where the steps went: a fixed
+0.12 s lift spent 11 of its 15 steps with the finger in the air (now it ends once the finger is
+clear, the rest is a teleport); the fixed 0.2 s settle ran on cloth already still (now it ends
+below an RMS vertex speed of 5 mm/s, at most 0.3 s); the oracle ran 7 whole pushes (now a vertex's
+two lengths share the press and their common drag steps, all are screened at the drag's end and
+only the best 2 are lifted and settled). The builds were not sped up: a settle-until-still for the
+hard build's 5 s rest was measured and not adopted (dev hard seed 3 never stayed under 0.5 mm/s
+for 0.1 s in the 5 s; seeds 0 and 1 still had 3–12 mm/s bursts after 1 s).
+
     python bench/sim.py [--actions 6]
 """
 

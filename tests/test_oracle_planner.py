@@ -87,7 +87,8 @@ def test_the_oracle_scores_only_the_cloth_the_camera_sees():
     for shift in (0.0, 0.20):  # the cloth's edge at y = 0.40 m, 5 cm beyond the view's
         world.reset_flat()
         world.shift_cloth(np.array([0.0, shift]))
-        ratios.append(oracle.score(world.get_state(), *away) / analyze(camera.read().image).coverage)
+        ((coverage, _, _),) = oracle._dragged(world.get_state(), [away])
+        ratios.append(coverage / analyze(camera.read().image).coverage)
     camera.close()
     assert ratios[1] == pytest.approx(ratios[0], rel=0.02)
 

@@ -110,18 +110,11 @@ class MeshOracle:
             self.flat_coverage = self._coverage(world)  # built flat: what rC is relative to
         return self._lookahead
 
-    def score(self, state: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
-        """Top-view coverage (m²) inside the camera's view after executing the push on the private
-        copy from `state`: the trial's rC is measured by the camera, so cloth pushed out of view
-        must count as lost (scored over the whole table, hard seed 18 slid its cloth out of view
-        and ended at rC 0.76 while the mesh said 0.97)."""
-        world, _ = self._private_world()
-        world.set_state(state)
-        world.press_drag_lift(start, end, speed=self.drag_speed)
-        world.settle(SETTLE_S)
-        return self._coverage(world)
-
     def _coverage(self, world: SimWorld) -> float:
+        """Top-view coverage (m²) inside the camera's view of the private copy's cloth: the trial's
+        rC is measured by the camera, so cloth pushed out of view must count as lost (scored over
+        the whole table, hard seed 18 slid its cloth out of view and ended at rC 0.76 while the
+        mesh said 0.97)."""
         _, triangles = self._private_world()
         return mesh.top_coverage(
             world.cloth_vertices(), triangles, self.config.cloth_center, self.config.view_extent
