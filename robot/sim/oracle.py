@@ -34,8 +34,9 @@ MIN_SPACING = 0.05  # m between the vertices candidates start from
 MIN_PUSH, MAX_PUSH = 0.03, 0.12  # m
 LENGTH_FACTORS = (1.0, 1.6)  # push length per displacement; the cloth follows a drag by ~90 %
 COVERAGE_TIE = 0.002  # relative coverage (share of the flat cloth's) within which height decides
-# candidates settled and scored again: the lift leaves the cloth within ~0.002 rC of where it
-# settles on easy (dev seeds 1, 2), more on a hard flap still sliding
+# candidates lifted, settled and scored again after the screening at the drag's end (finger still
+# down, so the cloth under it has not sprung back yet): the screen only has to keep the best among
+# the first two; 2 rather than 1 also lets the wrinkle height break a near-tie
 SCREENED = 2
 BACK_OFF = 0.01  # m the press starts behind the vertex, so the ball covers it and cloth behind it
 Fit = Callable[[np.ndarray, np.ndarray], "np.ndarray | None"]  # (start, end) -> end the robot runs, or None
