@@ -259,10 +259,12 @@ class TrialEngine:
 
     def policy_context(self, seed: int) -> PolicyContext:
         """What a policy for the running trial is built from: its mWORD settings (a stretch in
-        metres already in this camera's pixels) and its shortening rule, so the policy checks its
-        proposals exactly as `execute` will."""
-        config = self.config
-        return PolicyContext(config.mword, seed, self.rig, config.min_push_fraction)
+        metres already in this camera's pixels), its shortening rule, so the policy checks its
+        proposals exactly as `execute` will, and its replicate label (a stochastic policy's run
+        of the seed draws its own stream)."""
+        trial, config = self.trial, self.config
+        replicate = trial.labels.replicate if trial is not None else None
+        return PolicyContext(config.mword, seed, self.rig, config.min_push_fraction, replicate)
 
     @property
     def busy(self) -> bool:

@@ -43,6 +43,7 @@ class PolicyContext:
     seed: int
     rig: Rig
     min_push_fraction: float = MIN_PUSH_FRACTION
+    replicate: int | None = None  # a stochastic policy's run on the seed (`mword bench --repeats`)
 
     def executable(self, action: PixelAction, frame: Frame) -> Push:
         """The push the engine would run for `action` on `frame` (`app.actions.executable_push` with
@@ -64,5 +65,6 @@ class Policy(Protocol):
 
 class PolicyFactory(Protocol):
     name: str
+    stochastic: bool  # draws at random: `mword bench --repeats K` runs it K times per seed
 
     def __call__(self, context: PolicyContext) -> Policy: ...
