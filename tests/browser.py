@@ -10,22 +10,28 @@ from pathlib import Path
 from app.console import Console
 from app.console.study_walk import StudyWalk
 from app.engine import StopRule, TrialConfig, TrialEngine
+from app.profiles import PROFILES
 from robot.live import with_live_camera
 from robot.sim.rig import open_sim_rig
 
 
 @contextmanager
 def sim_console(
-    sessions: Path, actor: str, max_steps: int, study: StudyWalk | None = None
+    sessions: Path,
+    actor: str,
+    max_steps: int,
+    study: StudyWalk | None = None,
+    profiles: Path = PROFILES,
 ) -> Iterator[Console]:
     """A console on the simulated world, on a free port, with easy seed 0 loaded (the state most
-    tests build, so it is cached once per run); `study`: the plan it walks."""
+    tests build, so it is cached once per run); `study`: the plan it walks; `profiles`: the folder
+    its tuning panel saves to and loads from."""
     rig, live = with_live_camera(open_sim_rig())
     engine = TrialEngine(rig, TrialConfig(stop=StopRule(max_steps=max_steps)), sessions)
     assert rig.tasks is not None
     rig.tasks.load("easy", 0)
     engine.observe()
-    console = Console(engine, live, "127.0.0.1", 0, "easy", 0, actor=actor, study=study)
+    console = Console(engine, live, "127.0.0.1", 0, "easy", 0, actor=actor, study=study, profiles=profiles)
     try:
         yield console
     finally:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import viser
@@ -24,6 +25,7 @@ from robot.protocols import DeviceUnavailable
 from ..actions import ActionError
 from ..engine import EngineBusy, Ticket, TrialEngine
 from ..policies import HUMAN, available_policies
+from ..profiles import PROFILES
 from . import status
 from .clicks import HumanClicks
 from .commands import ConsoleSnapshot, Handler
@@ -33,6 +35,7 @@ from .pages import Pages
 from .settings import TrialSettings
 from .study_walk import StudyWalk
 from .trial_ops import ConsoleState, TrialOps, blind
+from .tuning import Tuning
 from .view import ImageLayout
 from .worker import Worker
 
@@ -52,6 +55,7 @@ class Console:
         actor: str = "mword",
         token: str | None = None,
         study: StudyWalk | None = None,
+        profiles: Path = PROFILES,
     ) -> None:
         self.rig, self.engine, self.live = engine.rig, engine, live
         self.lock = threading.RLock()
@@ -88,13 +92,25 @@ class Console:
         self.pages = Pages(
             self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout, people
         )
+        self.tuning = Tuning(
+            engine,
+            live,
+            self.control,
+            profiles,
+            lambda: self.state.settings.stretch_cm,
+            lambda cm: self.state.settings.set("stretch_cm", cm, self.actors),
+            self.notify,
+            self.refresh,
+        )
         self.server = start_server(host, port, token)
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )
         self.server.gui.main_panel.dock_right()
         self.server.on_client_connect(self.pages.connect)
+        self.server.on_client_connect(self.tuning.connect)
         self.server.on_client_disconnect(self._on_disconnect)
+        self.server.on_client_disconnect(self.tuning.drop)
         self.ops.update_proposal()
         self._running = True
         self._frame_thread = threading.Thread(target=self._frame_loop, name="console-frames", daemon=True)
@@ -346,6 +362,7 @@ class Console:
     # --- display ------------------------------------------------------------------------------
     def refresh(self) -> None:
         self.pages.refresh()
+        self.tuning.refresh()
 
     def _frame_loop(self) -> None:
         """Send each page a frame when the picture or what is drawn on it changed."""
@@ -378,5 +395,6 @@ class Console:
     def stop(self) -> None:
         self._running = False
         self._frame_thread.join(timeout=5)
+        self.tuning.stop()
         self.worker.shutdown()
         self.server.stop()
