@@ -1,6 +1,8 @@
 """The tuning panel's logic without a browser: who may tune, profile names, the save/load round trip
 into the engine's next trial, and the preview's coalescing of slider bursts."""
 
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -176,3 +178,17 @@ def test_the_preview_draws_the_mask_the_config_finds_or_says_why_not():
     assert found.line.startswith("coverage") and found.image.shape[1] == 480
     nothing = draw_preview(image, MwordConfig(hsv=HsvBounds((0, 0, 0), (179, 5, 5))))
     assert "no cloth" in nothing.line
+
+
+def test_the_preview_bench_prints_its_rate_on_both_frame_sizes():
+    run = subprocess.run(
+        [sys.executable, "bench/tuning.py", "--seconds", "0.3", "--pages", "1"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert [line.split()[0] for line in lines[1:]] == ["720x720", "1280x720"]
+    assert all("previews/s" in line and "last value shown" in line for line in lines[1:])
