@@ -18,6 +18,9 @@ from perception import MwordConfig
 from perception.errors import ConfigError, PerceptionError
 from perception.segmentation import HsvBounds
 from robot.sim.rig import open_sim_rig
+from tests.headless import wait_for
+
+from .browser import RawClient, sim_console
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLER, OBSERVER = 1, 2
@@ -192,3 +195,40 @@ def test_the_preview_bench_prints_its_rate_on_both_frame_sizes():
     lines = run.stdout.splitlines()
     assert [line.split()[0] for line in lines[1:]] == ["720x720", "1280x720"]
     assert all("previews/s" in line and "last value shown" in line for line in lines[1:])
+
+
+def test_a_raw_page_cannot_tune_with_values_no_slider_sends_nor_as_an_observer(tmp_path):
+    """What a hostile or broken client sends: `true` and 2.5 for the grid (viser would cast them to
+    1 and 2), and an observer's edit; the tuned config stays and each sender is told."""
+    with sim_console(tmp_path / "sessions", "mword", 1, profiles=tmp_path / "profiles") as console:
+        tuning = console.tuning
+
+        def connect():
+            before = set(tuning.panels)
+            client = RawClient(console.server.get_port())
+            new = wait_for(lambda: sorted(set(tuning.panels) - before), what="the raw client's tuning panel")
+            return client, new[0]
+
+        controller, cid = connect()
+        controller.press(console.pages.pages[cid].panel.take)
+        wait_for(lambda: console.control.holds(cid), what="control taken")
+        rows = tuning.panels[cid].inputs["rows"]
+        for value, refusal in [
+            (True, "Grid rows must be a number, not True"),
+            (2.5, "whole number, not 2.5"),
+        ]:
+            console.messages[cid] = ""
+            controller.set_value(rows, value)
+            wait_for(lambda refusal=refusal: refusal in console.messages.get(cid, ""), what=refusal)
+        assert tuning.tuner.config.grid == (12, 12) and rows.value == 12
+        controller.set_value(rows, 9)  # a whole number in range goes through
+        wait_for(lambda: tuning.tuner.config.grid == (9, 12), what="the grid edit")
+
+        observer, oid = connect()
+        orientations = tuning.panels[oid].inputs["orientations"]
+        observer.set_value(orientations, 12)
+        wait_for(lambda: "observing" in console.messages.get(oid, ""), what="the observer told")
+        assert tuning.tuner.config.gabor.orientations == 8 and orientations.value == 8  # reverted
+        assert console.engine.default_config.mword.grid == (9, 12)
+        observer.close()
+        controller.close()

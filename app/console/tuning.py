@@ -40,7 +40,7 @@ from robot.live import LiveCamera
 from ..actions import ActionError
 from ..engine import TrialEngine
 from ..profiles import Profile, load_profile, profile_names, profile_path, save_profile
-from .control import BadMessage, ControlLock
+from .control import BadMessage, ControlLock, check_before_cast
 
 log = logging.getLogger("mword.console")
 
@@ -426,6 +426,13 @@ class Tuning:
         panel = TuningPanel(client, self.tuner.values(), self.tuner.names())
         for name, handle in panel.inputs.items():
             handle.on_update(self._guard(panel, self._editor(name)))
+        # what a page sent is checked before viser casts it (`true` or 2.5 would become a grid of 1 or 2)
+        check_before_cast(
+            client,
+            panel.inputs,
+            checked,
+            lambda name, error: self.notify(client, "Bad input", str(error), "red"),
+        )
         panel.save.on_click(self._guard(panel, self._save))
         panel.load.on_click(self._guard(panel, lambda event: self._load(event, panel)))
         with self._lock:
