@@ -18,7 +18,7 @@ from robot.image_files import read_image, write_image
 from robot.tasks import TASKS
 
 from .evaluation.seeds import DEFAULT_BENCH_SEEDS
-from .profiles import Profile, load_profile
+from .profiles import PROFILES, Profile, load_profile
 from .thesis import MAX_STEPS
 
 
@@ -129,7 +129,17 @@ def cmd_serve(args: argparse.Namespace) -> int:
         if rig.tasks is not None:
             rig.tasks.load(args.task, args.seed)
         engine.observe()
-        console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token, study=study)
+        console = Console(
+            engine,
+            live,
+            args.host,
+            args.port,
+            args.task,
+            args.seed,
+            token=token,
+            study=study,
+            profiles=Path(args.profiles_dir),
+        )
     except BaseException:
         engine.close()
         rig.close()
@@ -379,6 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sessions", default="sessions", metavar="DIR", help="where sessions are written")
     _profile_option(p)
+    p.add_argument(
+        "--profiles-dir",
+        default=str(PROFILES),
+        metavar="DIR",
+        help="where the console's tuning panel saves and loads profiles (default: static/profiles)",
+    )
     p.add_argument(
         "--study",
         metavar="STUDY.json",
