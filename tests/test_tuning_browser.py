@@ -1,7 +1,7 @@
 """The tuning panel in real headless Chromium: the controller changes the grid and the Gabor
 orientations with the sliders, switches to HSV and watches the mask, saves a profile into a
-temporary folder, and `mword trial --mword-config` that file records what was tuned; an observer
-sees the panel disabled."""
+temporary folder, and `mword trial --mword-config` that file records what was tuned, as does the
+console's own next trial (during which the panel is disabled); an observer sees it disabled."""
 
 import json
 import subprocess
@@ -15,7 +15,7 @@ from app.session import load_session
 from tests.headless import wait_for
 
 from .browser import sim_console
-from .test_console_browser import close_toasts, open_page, take_control
+from .test_console_browser import close_toasts, open_page, start_trial, take_control
 
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = Path("/work/notes/shots-tuning")
@@ -127,6 +127,17 @@ def test_a_profile_saved_in_the_panel_is_what_mword_trial_then_runs(browser, con
     assert recorded.mword["grid"] == [10, 12] and recorded.mword["gabor"]["orientations"] == 12
     assert recorded.mword["hsv"] == {"lo": [0, 80, 40], "hi": [179, 255, 255]}
     assert recorded.mword["stretch"]["fixed_m"] == 0.09  # the console's Stretch (cm), 9
+
+    page.get_by_text("Trial", exact=True).first.click()  # the trial inputs back
+    start_trial(page, console)  # the console's own next trial runs the tuned profile too
+    header = load_session(console.engine.trial.folder).header.config
+    assert header.profile == "browser-test" and header.mword["grid"] == [10, 12]
+    expect(slider(page, "Orientations")).to_have_attribute("aria-disabled", "true")  # not during a trial
+    page.get_by_role("button", name="Done (end this trial)").click()
+    wait_for(
+        lambda: console.engine.trial.stop is not None and not console.engine.busy, what="the trial ended"
+    )
+    expect(slider(page, "Orientations")).not_to_have_attribute("aria-disabled", "true")
     page.close()
 
 
