@@ -180,7 +180,7 @@ def test_the_preview_draws_the_mask_the_config_finds_or_says_why_not():
     found = draw_preview(image, MwordConfig())
     assert found.line.startswith("coverage") and found.image.shape[1] == 480
     nothing = draw_preview(image, MwordConfig(hsv=HsvBounds((0, 0, 0), (179, 5, 5))))
-    assert "no cloth" in nothing.line
+    assert "no cloth" in nothing.line  # the analysis's own line
 
 
 def test_the_preview_bench_prints_its_rate_on_both_frame_sizes():
@@ -206,7 +206,10 @@ def test_a_raw_page_cannot_tune_with_values_no_slider_sends_nor_as_an_observer(t
         def connect():
             before = set(tuning.panels)
             client = RawClient(console.server.get_port())
-            new = wait_for(lambda: sorted(set(tuning.panels) - before), what="the raw client's tuning panel")
+            new = wait_for(  # viser builds a page's folders on its thread pool, each in its own time
+                lambda: sorted((set(tuning.panels) & set(console.pages.pages)) - before),
+                what="the raw client's panels",
+            )
             return client, new[0]
 
         controller, cid = connect()

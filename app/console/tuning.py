@@ -36,6 +36,7 @@ from perception.mword import MAX_GRID
 from perception.overlay import heatmap_image
 from perception.segmentation import HsvBounds
 from robot.live import LiveCamera
+from robot.protocols import DeviceUnavailable
 
 from ..actions import ActionError
 from ..engine import TrialEngine
@@ -253,7 +254,7 @@ def draw_preview(image_bgr: np.ndarray, config: MwordConfig) -> PreviewImage:
         result = analyze(image_bgr, config)
     except PerceptionError as error:
         cv2.putText(
-            small, "no cloth with these settings", (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2
+            small, "no analysis with these settings", (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2
         )
         return PreviewImage(cv2.cvtColor(small, cv2.COLOR_BGR2RGB), str(error), config)
     mask = cv2.resize(result.mask.view(np.uint8), size, interpolation=cv2.INTER_NEAREST)
@@ -304,7 +305,8 @@ class Preview:
         self._event.set()
 
     def _run(self) -> None:
-        last: tuple[MwordConfig, int] | None = None
+        # what was drawn last; the frame is held, so compared by identity it cannot be a later one
+        last: tuple[MwordConfig | None, np.ndarray | None] = (None, None)
         while self._running:
             self._event.wait(timeout=FRAME_REFRESH_S)
             self._event.clear()
@@ -313,7 +315,7 @@ class Preview:
             with self._lock:
                 config = self._wanted
             image = self._frame()
-            if image is None or last == (config, id(image)):
+            if image is None or (last[0] == config and last[1] is image):
                 continue
             began = time.perf_counter()
             try:
@@ -322,7 +324,7 @@ class Preview:
                 self._publish(preview)
             except Exception:  # one bad frame must not end the preview
                 log.exception("could not draw the tuning preview")
-            last = (config, id(image))
+            last = (config, image)
 
     def stop(self) -> None:
         self._running = False
@@ -416,7 +418,10 @@ class Tuning:
         self._last: PreviewImage | None = None
 
         def frame() -> np.ndarray | None:
-            latest = live.latest()
+            try:
+                latest = live.latest()
+            except DeviceUnavailable:  # the console's frame loop reports it; the preview waits
+                return None
             return None if latest is None else latest.image
 
         self.preview = Preview(frame, self._publish, self.tuner.config)
