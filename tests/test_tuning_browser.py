@@ -4,6 +4,7 @@ temporary folder, and `mword trial --mword-config` that file records what was tu
 console's own next trial (during which the panel is disabled); an observer sees it disabled."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ from .browser import sim_console
 from .test_console_browser import close_toasts, open_page, start_trial, take_control
 
 ROOT = Path(__file__).resolve().parents[1]
-SHOTS = Path("/work/notes/shots-tuning")
+SHOTS = os.environ.get("MWORD_SHOTS")  # a folder for the panel's screenshot, when one is wanted
 FOLDER = "Tuning (perception)"
 
 
@@ -94,12 +95,14 @@ def test_a_profile_saved_in_the_panel_is_what_mword_trial_then_runs(browser, con
     wait_for(saved.exists, what="the saved profile")
     assert json.loads(saved.read_text())["gabor"]["orientations"] == 12
     expect(page.get_by_text("browser-test").first).to_be_visible(timeout=20_000)  # the panel names it
-    close_toasts(page)
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    page.get_by_text("Trial", exact=True).first.click()  # fold the trial inputs so the panel is in view
-    slider(page, "Orientations").scroll_into_view_if_needed()
-    page.wait_for_timeout(1500)  # the preview image decoded and drawn
-    page.screenshot(path=str(SHOTS / "tuning-panel-1400x900.png"))
+    if SHOTS:
+        close_toasts(page)
+        page.get_by_text("Trial", exact=True).first.click()  # fold the trial inputs: the panel in view
+        slider(page, "Orientations").scroll_into_view_if_needed()
+        page.wait_for_timeout(1500)  # the preview image decoded and drawn
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SHOTS) / "tuning-panel-1400x900.png"))
+        page.get_by_text("Trial", exact=True).first.click()
 
     out = tmp_path / "trial"
     run = subprocess.run(
@@ -128,7 +131,6 @@ def test_a_profile_saved_in_the_panel_is_what_mword_trial_then_runs(browser, con
     assert recorded.mword["hsv"] == {"lo": [0, 80, 40], "hi": [179, 255, 255]}
     assert recorded.mword["stretch"]["fixed_m"] == 0.09  # the console's Stretch (cm), 9
 
-    page.get_by_text("Trial", exact=True).first.click()  # the trial inputs back
     start_trial(page, console)  # the console's own next trial runs the tuned profile too
     header = load_session(console.engine.trial.folder).header.config
     assert header.profile == "browser-test" and header.mword["grid"] == [10, 12]
