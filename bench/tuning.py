@@ -3,8 +3,9 @@
 A thread plays a slider being dragged: it sends a new setting `--events` times a second (grid,
 orientations and λ in turn, as a person sweeping them would) to the console's own `Preview`,
 whose publisher encodes the picture as JPEG once per page, as viser does for each page's image.
-Printed: previews shown per second while the slider moves, the median time to analyse and draw
-one, and how long after the last event its picture was ready (what the operator waits for when
+Printed: previews shown per second while the slider moves, the median wall time to analyse and
+draw one and the process's CPU time per preview (on a shared machine the wall time includes
+waiting for a core), and how long after the last event its picture was ready (what the operator waits for when
 the drag stops). On the 720² sim frame and on a 1280×720 frame (the RealSense colour size).
 
     python bench/tuning.py [--seconds 4] [--events 60] [--pages 2]
@@ -61,13 +62,13 @@ def measure(image: np.ndarray, seconds: float, events: float, pages: int) -> str
 
     preview = Preview(lambda: image, publish, MwordConfig())
     try:
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         index = 0
         while time.perf_counter() - began < seconds:
             preview.want(sweep(index))
             index += 1
             time.sleep(max(0.0, began + index / events - time.perf_counter()))
-        ended = time.perf_counter()
+        ended, cpu = time.perf_counter(), time.process_time() - began_cpu
         final = MwordConfig(grid=(5, 5))
         last_config.append(final)
         preview.want(final)
@@ -79,10 +80,11 @@ def measure(image: np.ndarray, seconds: float, events: float, pages: int) -> str
     during = [entry for entry in shown if began <= entry[0] <= ended]
     rate = len(during) / (ended - began)
     draw_ms = statistics.median(s for _, _, s in shown) * 1e3
+    cpu_ms = cpu / max(1, len(during)) * 1e3
     return (
         f"{rate:5.1f} previews/s while {events:g} slider events/s arrive ({index} sent, "
-        f"{len(during)} shown); draw median {draw_ms:5.1f} ms; last value shown {settled * 1e3:5.0f} ms "
-        "after it was sent   target >= 10/s"
+        f"{len(during)} shown); draw median {draw_ms:5.1f} ms wall, {cpu_ms:5.1f} ms CPU per preview "
+        f"(all threads); last value shown {settled * 1e3:5.0f} ms after it was sent   target >= 10/s"
     )
 
 

@@ -258,13 +258,12 @@ def draw_preview(image_bgr: np.ndarray, config: MwordConfig) -> PreviewImage:
         )
         return PreviewImage(cv2.cvtColor(small, cv2.COLOR_BGR2RGB), str(error), config)
     mask = cv2.resize(result.mask.view(np.uint8), size, interpolation=cv2.INTER_NEAREST)
-    colour, alpha = heatmap_image(result)
-    colour = cv2.resize(colour, size, interpolation=cv2.INTER_NEAREST)
-    alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_NEAREST) * mask
-    shade = np.where(mask > 0, 1.0, TABLE_SHADE).astype(np.float32)[..., None]
-    out = small * shade  # the table dimmed, so the cloth as segmented stands out on any fabric
-    out = out * (1.0 - alpha[..., None]) + colour * alpha[..., None]
-    out = out.astype(np.uint8)
+    # the heatmap drawn straight at the preview's size (its blocks only need the magnitudes)
+    colour, alpha = heatmap_image(dataclasses.replace(result, image_size=(size[1], size[0])))
+    alpha *= mask
+    out = cv2.convertScaleAbs(small, alpha=TABLE_SHADE)  # the table dimmed, so the cloth as
+    cv2.copyTo(small, mask, out)  # segmented stands out on any fabric
+    out = cv2.blendLinear(colour, out, alpha, 1.0 - alpha)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(out, contours, -1, MASK_OUTLINE, 2, cv2.LINE_AA)
     rows, cols = result.grid
