@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from perception import HsvBounds, MwordConfig, PerceptionError, analyze, draw_overlay
 from perception.errors import USER_ERRORS, ConfigError
@@ -20,6 +21,10 @@ from robot.tasks import TASKS
 from .evaluation.seeds import DEFAULT_BENCH_SEEDS
 from .profiles import Profile, load_profile
 from .thesis import MAX_STEPS
+
+if TYPE_CHECKING:
+    from .console import Console
+    from .engine import Ticket
 
 
 def _profile(args: argparse.Namespace) -> Profile:
@@ -126,21 +131,44 @@ def cmd_serve(args: argparse.Namespace) -> int:
     rig, live = with_live_camera(open_rig(request, lambda line: print(line, file=sys.stderr)))
     engine = TrialEngine(rig, TrialConfig(mword=profile.mword, profile=profile.name), Path(args.sessions))
     try:
-        if rig.tasks is not None:
-            rig.tasks.load(args.task, args.seed)
-        engine.observe()
+        engine.observe()  # (sim) the flat cloth until the task is built, in the background
         console = Console(engine, live, args.host, args.port, args.task, args.seed, token=token, study=study)
     except BaseException:
         engine.close()
         rig.close()
         raise
     port = console.server.get_port()
-    return _serve_until_interrupted(
-        lambda: _announce("mword console", args.host, port, token, f" ({rig.name})"),
-        console.stop,
-        engine.close,
-        rig.close,
-    )
+
+    def announce() -> None:
+        _announce("mword console", args.host, port, token, f" ({rig.name})")
+        if rig.tasks is not None:
+            _build_in_background(console, args.task, args.seed)
+
+    return _serve_until_interrupted(announce, engine.abandon_build, console.stop, engine.close, rig.close)
+
+
+def _build_in_background(console: Console, task: str, seed: int) -> None:
+    """Load the first task on the console's worker, after the address is printed: a first build
+    takes 17–140 s, and its steps are shown on every page's status and here, one line each."""
+    from .engine import BuildAbandoned
+
+    engine = console.engine
+    engine.build_listeners.append(lambda progress: print(progress.line(), file=sys.stderr, flush=True))
+    began = time.monotonic()
+
+    def work(ticket: Ticket) -> None:
+        try:
+            engine.load_task(task, seed, ticket)
+        except BuildAbandoned:
+            return
+        except USER_ERRORS as error:
+            line = f"could not load {task} seed {seed}: {error}"
+        else:
+            line = f"task ready: {task} seed {seed} ({time.monotonic() - began:.0f} s)"
+        print(line, file=sys.stderr, flush=True)
+        console.report_all(line)
+
+    console.worker.submit("building the task", work, None)
 
 
 def _announce(what: str, host: str, port: int, token: str | None, detail: str = "") -> None:

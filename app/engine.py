@@ -25,6 +25,7 @@ from perception import MwordConfig, MwordResult, NoClothError, analyze
 from perception.errors import MwordError
 from perception.height import measure_height
 from robot.geometry import TableGeometry
+from robot.progress import BuildProgress, Progress
 from robot.protocols import Camera, Frame, Push, PushReport, RobotFault, TargetRefused
 from robot.rig import Rig
 
@@ -50,6 +51,10 @@ from .records import (
 )
 from .session import RecordError, SessionWriter, new_session_id, now_iso
 from .thesis import MAX_STEPS, TARGET_RELATIVE_COVERAGE
+
+
+class BuildAbandoned(ActionError):
+    """A task build ended by `abandon_build` (the console is closing)."""
 
 
 class EngineBusy(MwordError, RuntimeError):
@@ -191,6 +196,7 @@ class Ticket:
 
     def __init__(self, what: str) -> None:
         self.what = what
+        self.detail = ""  # how far it has got (a task build's steps), said after `what`
 
 
 class BusyGate:
@@ -228,10 +234,18 @@ class BusyGate:
         finally:
             self.release(own)
 
+    def note(self, detail: str) -> None:
+        """Say how far the running action has got (shown after what it is, e.g. on the status)."""
+        ticket = self._ticket
+        if ticket is not None:
+            ticket.detail = detail
+
     @property
     def what(self) -> str | None:
         ticket = self._ticket
-        return None if ticket is None else ticket.what
+        if ticket is None:
+            return None
+        return f"{ticket.what} ({ticket.detail})" if ticket.detail else ticket.what
 
 
 class TrialEngine:
@@ -246,6 +260,8 @@ class TrialEngine:
         self._writer: SessionWriter | None = None
         self._outcome_pending = False  # the trial stopped but the disk refused its outcome
         self._state_lock = threading.RLock()
+        self.build_listeners: list[Progress] = []  # hear a task build's steps (the terminal)
+        self._abandon = threading.Event()
 
     @property
     def camera(self) -> Camera:
@@ -304,6 +320,32 @@ class TrialEngine:
     def relative(self, coverage: float) -> float | None:
         return None if not self.reference_coverage else coverage / self.reference_coverage
 
+    def _load(self, task: str, seed: int) -> None:
+        """Load a simulated task, its build's progress on the gate (so every page's status shows
+        it) and to `build_listeners`."""
+        assert self.rig.tasks is not None
+
+        def building(progress: BuildProgress) -> None:
+            if self._abandon.is_set():
+                raise BuildAbandoned(f"the build of {progress.what} was abandoned")
+            self.gate.note(progress.short())
+            for listener in self.build_listeners:
+                listener(progress)
+
+        self.rig.tasks.load(task, seed, building)
+
+    def load_task(self, task: str, seed: int, ticket: Ticket | None = None) -> Observation:
+        """Put the simulated cloth in the task's initial state (building it if not cached) and
+        observe it: what `mword serve` does in the background once its address is printed."""
+        with self.gate.held("building the task", ticket):
+            self._load(task, seed)
+            return self.observe()
+
+    def abandon_build(self) -> None:
+        """End a running task build at its next step (BuildAbandoned), so closing never waits
+        for a minute-long build; later builds are refused the same way."""
+        self._abandon.set()
+
     def capture_reference(self, ticket: Ticket | None = None) -> float:
         """Measure the flat cloth (the thesis's IC). In sim the flat cloth is loaded first."""
         with self.gate.held("capturing the flat reference", ticket):
@@ -311,7 +353,7 @@ class TrialEngine:
 
     def _capture_reference(self) -> float:
         if self.rig.tasks is not None:
-            self.rig.tasks.load("flat", 0)
+            self._load("flat", 0)
         observation = self.observe()
         if observation.result is None:
             raise ActionError(f"cannot capture the flat reference: {observation.problem}")
@@ -344,7 +386,7 @@ class TrialEngine:
                 if task is None or seed is None:
                     raise ActionError("a simulated trial needs a task and a seed")
                 self._capture_reference()
-                self.rig.tasks.load(task, seed)
+                self._load(task, seed)
             if self.reference_coverage is None:
                 raise ActionError(
                     "capture the flat reference first: flatten the cloth by hand, then 'Capture flat'"

@@ -13,6 +13,7 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Protocol
 
 from .geometry import TableGeometry
+from .progress import Progress
 from .protocols import Camera, Robot
 
 if TYPE_CHECKING:
@@ -20,9 +21,10 @@ if TYPE_CHECKING:
 
 
 class TaskControl(Protocol):
-    """What a simulated world adds: putting the cloth into a task's initial state."""
+    """What a simulated world adds: putting the cloth into a task's initial state (`progress`
+    hears each step of a build that is not cached)."""
 
-    def load(self, task: str, seed: int) -> None: ...
+    def load(self, task: str, seed: int, progress: Progress | None = None) -> None: ...
 
 
 @dataclass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..progress import Progress
 from ..rig import Rig
 from .camera import SimCamera
 from .model import SimConfig
@@ -16,8 +17,8 @@ class SimTasks:
     def __init__(self, world: SimWorld) -> None:
         self.world = world
 
-    def load(self, task: str, seed: int) -> None:
-        load_task(self.world, task, seed)  # type: ignore[arg-type]  # load_task names an unknown task
+    def load(self, task: str, seed: int, progress: Progress | None = None) -> None:
+        load_task(self.world, task, seed, progress=progress)  # type: ignore[arg-type]  # load_task names an unknown task
 
 
 def open_sim_rig(config: SimConfig = SimConfig()) -> Rig:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -34,6 +35,7 @@ import numpy as np
 
 from perception.errors import ConfigError
 
+from ..progress import Progress, StepCounter
 from ..tasks import TASKS as TRIAL_TASKS
 from ..tasks import TaskName as TrialTask
 from . import mesh
@@ -74,6 +76,7 @@ OVERLAP = 0.3  # chance a stroke starts where the last one ended and crosses it
 FOLDABLE_CORNERS = (1, 2)
 StrokeKind = Literal["compress", "twist", "across"]
 STROKE_KINDS: tuple[StrokeKind, ...] = ("compress", "twist", "across")
+SETTLE_TICKS = 5  # progress reports during the settle (a hard settle is a fifth of its build)
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,9 @@ def draw_stroke(
     return Stroke(kind, (tuple(begin), tuple(end)))
 
 
-def crumple(world: SimWorld, rng: np.random.Generator, task: TaskName) -> list[Stroke]:
+def crumple(
+    world: SimWorld, rng: np.random.Generator, task: TaskName, tick: Callable[[], None] = lambda: None
+) -> list[Stroke]:
     """A seeded mix of strokes, each planned on the cloth as it lies after the previous ones:
     compressions in uniform directions from interior points, twists of a region, drags across
     the middle, and — with chance `OVERLAP` — a stroke starting where the last one ended,
@@ -139,6 +144,7 @@ def crumple(world: SimWorld, rng: np.random.Generator, task: TaskName) -> list[S
     crumpled cloth flattens it about as often as it crumples it (measured on dev seeds 0 and 5: a
     twist took a cloth from rC 0.83 back to 0.98). `GIVE_UP` undone strokes in a row end it: past
     rC ≈ 0.85 most strokes lean a ridge over (dev seed 1: 5 of 9 undone for > 1.5 % flipped).
+    `tick` is called after each stroke drawn (the build's progress).
     """
     interior = interior_vertices(world.config.grid)
     tris = mesh.triangles(world.model)
@@ -164,6 +170,7 @@ def crumple(world: SimWorld, rng: np.random.Generator, task: TaskName) -> list[S
         stroke = draw_stroke(vertices, rng, kind, start)
         before = world.get_state()
         world.press_drag_path(np.array(stroke.path), speed=BUILD_SPEED, honour_stop=False)
+        tick()
         after = world.cloth_vertices()
         gathered = mesh.top_coverage(after, tris, center, extent) / flat
         if (
@@ -184,17 +191,39 @@ def centre(world: SimWorld) -> None:
     world.shift_cloth(np.asarray(world.config.cloth_center) - mesh.footprint_centre(world.cloth_vertices()))
 
 
-def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
-    """Put `world` into the task's initial state, simulating it from the flat cloth.
+def build_steps(task: TaskName) -> int:
+    """The steps a build reports: the fold (hard), each stroke it may draw, the settle's ticks."""
+    if task == "flat":
+        return 0
+    return (task == "hard") + ATTEMPTS[task] + SETTLE_TICKS
+
+
+def settle(world: SimWorld, seconds: float, counter: StepCounter) -> None:
+    """`world.simulate(seconds)`, advancing `counter` SETTLE_TICKS times on the way."""
+    steps = max(1, int(round(seconds / world.model.opt.timestep)))
+    every = max(1, steps // SETTLE_TICKS)
+
+    def on_step(i: int) -> None:
+        if (i + 1) % every == 0:
+            counter.advance()
+
+    world.simulate(seconds, on_step=on_step)
+
+
+def build_task(world: SimWorld, task: TaskName, seed: int, progress: Progress | None = None) -> None:
+    """Put `world` into the task's initial state, simulating it from the flat cloth; `progress`
+    hears each of its `build_steps` (a first build takes 17–140 s: nobody should wait blind).
 
     The e-stop does not interrupt a build (the pushes ignore it), so a built state is always the
-    whole recipe; the caller decides whether to cache it.
+    whole recipe; the caller decides whether to cache it. An exception raised by `progress`
+    abandons the build (the world is then in no defined state).
     """
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}: choose one of {', '.join(TASKS)}")
     world.reset_flat()
     if task == "flat":
         return
+    counter = StepCounter(f"{task} seed {seed}", build_steps(task), progress)
     rng = np.random.default_rng([seed, TASKS.index(task)])
     if task == "hard":
         corner = FOLDABLE_CORNERS[int(rng.integers(len(FOLDABLE_CORNERS)))]
@@ -203,13 +232,16 @@ def build_task(world: SimWorld, task: TaskName, seed: int) -> None:
         landing = corner_xy + (center - corner_xy) * float(rng.uniform(0.9, 1.1))
         world.fold_corner(corner, landing)  # it lies flat as laid: no ironing (drags roll it up)
         world.turn_cloth(int(rng.integers(2)))  # a quarter turn puts the flap at corner 0 or 3
+        counter.advance()
     iterations = int(world.model.opt.iterations)
     world.model.opt.iterations = min(iterations, BUILD_ITERATIONS)
     try:
-        crumple(world, rng, task)
+        crumple(world, rng, task, counter.advance)
     finally:
         world.model.opt.iterations = iterations
-    world.simulate(SETTLE_S[task])
+    counter.advance(build_steps(task) - SETTLE_TICKS - counter.done)  # strokes not drawn
+    settle(world, SETTLE_S[task], counter)
+    counter.finish()
     centre(world)
     world.check_sane()
 
@@ -237,9 +269,11 @@ def cache_path(world: SimWorld, task: TaskName, seed: int) -> Path:
     return cache_dir() / f"{task}-seed{seed}-{key}.npy"
 
 
-def load_task(world: SimWorld, task: TaskName, seed: int, use_cache: bool = True) -> bool:
-    """Restore the task's initial state, building (and caching) it if needed, and dress the
-    scene for the seed (`appearance`). True if cached."""
+def load_task(
+    world: SimWorld, task: TaskName, seed: int, use_cache: bool = True, progress: Progress | None = None
+) -> bool:
+    """Restore the task's initial state, building (and caching) it if needed — `progress` hears
+    a build's steps — and dress the scene for the seed (`appearance`). True if cached."""
     apply_appearance(world.model, seed)
     path = cache_path(world, task, seed)
     if use_cache and path.is_file():
@@ -248,7 +282,7 @@ def load_task(world: SimWorld, task: TaskName, seed: int, use_cache: bool = True
             return True
         except (ValueError, OSError):
             path.unlink(missing_ok=True)  # a stale, truncated or broken cache file: rebuild it
-    build_task(world, task, seed)
+    build_task(world, task, seed, progress)
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_suffix(f".{os.getpid()}.tmp.npy")
