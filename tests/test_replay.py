@@ -16,8 +16,10 @@ from app.engine import StopRule, TrialConfig, TrialEngine
 from app.policies import PolicyContext, make_policy
 from app.replay import ReplayViewer, export_html, render_step
 from app.replay.export import script_json
-from app.replay.steps import session_config
+from app.replay.steps import crop_box, load_frame, series_label, session_config
+from app.replay.viewer import PAUSE, PLAY
 from app.session import SessionError, load_session
+from perception.segmentation import segment_cloth
 from robot.sim.rig import open_sim_rig
 from tests.headless import wait_for
 
@@ -72,6 +74,35 @@ def test_each_step_shows_its_frame_the_action_taken_and_the_actor(sessions):
     assert red.sum() > 200  # mWORD's push drawn in red (and its name)
 
 
+def test_the_recorded_mword_decision_is_drawn_not_recomputed_from_the_jpeg(sessions, tmp_path):
+    """The box is where the session says mWORD's centre block was; analysing the stored JPEG
+    would put it where this frame's blocks are most wrinkled instead."""
+    folder = copy_session(sessions[0], tmp_path)
+    rewrite_steps(folder, lambda steps: steps[0]["mword"].update(center_block=[1, 1]))
+    session = load_session(folder)
+    image = render_step(session, 0, session_config(session)).image
+    block = 720 // 12
+    edge = image[block, block + 4 : 2 * block - 4]  # the box's top edge, inside its corners
+    assert (edge >= 250).all()  # white where the recorded block is, on a grey table
+    assert "mWORD: centre block (1, 1)" in render_step(session, 0, session_config(session)).text
+
+
+def test_the_frames_are_cropped_to_the_cloth_and_the_legend_names_sessions_whole(sessions):
+    loaded = [load_session(folder) for folder in sessions]
+    box = crop_box(loaded, [session_config(s) for s in loaded])
+    assert box is not None and box[2] - box[0] == box[3] - box[1] < 720
+    for session in loaded:
+        for index in range(len(session.steps)):
+            cloth = segment_cloth(load_frame(session, session.steps[index])[0])
+            assert cloth[box[1] : box[3], box[0] : box[2]].sum() == cloth.sum()  # no cloth cut off
+            cropped = render_step(session, index, session_config(session), box).image
+            assert cropped.shape[:2] == (box[3] - box[1], box[2] - box[0])
+            assert cloth.sum() / cropped[..., 0].size > 1.15 * cloth.mean()  # it fills more of the image
+    assert series_label(loaded[0], loaded) == "mword · easy seed 0"
+    twin = [loaded[0], loaded[0]]
+    assert series_label(loaded[0], twin) == f"mword · easy seed 0 · {loaded[0].header.id}"
+
+
 def test_a_missing_frame_is_a_placeholder_not_a_dead_session(sessions, tmp_path):
     folder = copy_session(sessions[0], tmp_path)
     (folder / "frames" / "0001.jpg").unlink()
@@ -114,28 +145,42 @@ def test_the_export_shows_hostile_session_text_as_text(browser, sessions, tmp_pa
     page.close()
 
 
-def test_the_html_export_steps_plays_and_marks_the_current_step(browser, sessions, tmp_path):
+def box(page, selector: str) -> dict:
+    return page.locator(selector).bounding_box()
+
+
+@pytest.mark.parametrize("viewport", [(1400, 900), (1100, 700)], ids=["1400x900", "1100x700"])
+def test_the_html_export_plays_by_keys_with_the_plot_beside_the_frames(browser, sessions, tmp_path, viewport):
     out = export_html(sessions, tmp_path / "replay.html")
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
     page.goto(out.as_uri())
     page.wait_for_function("document.getElementById('frame-0').naturalWidth > 0")
-    assert page.evaluate("document.getElementById('frame-0').getBoundingClientRect().width") > 600
+    frame, other, plot = box(page, "#frame-0"), box(page, "#frame-1"), box(page, "#plot")
+    assert plot["x"] >= other["x"] + other["width"]  # beside the frames, not under them
+    assert plot["y"] + plot["height"] <= viewport[1]  # above the fold
+    assert frame["y"] + frame["height"] <= viewport[1] and frame["width"] > 0.3 * viewport[0]
+    assert page.inner_text("#legend").splitlines()[:2] == ["mword · easy seed 0", "random · easy seed 0"]
     first_src = page.get_attribute("#frame-0", "src")
     assert "step 0 of 2" in page.inner_text("#caption-0")
     cursor = page.get_attribute("#cursor", "x1")
-    page.click("#next")
+    page.keyboard.press("ArrowRight")
     assert page.get_attribute("#frame-0", "src") != first_src
     assert page.get_attribute("#cursor", "x1") != cursor
+    assert page.get_attribute("#cursor", "x1") == page.get_attribute("#cursor", "x2")  # vertical
     page.click("#next")
     assert "finished at step 1" in page.inner_text("#caption-1")  # the shorter arm is not padded
-    page.click("#previous")
-    page.click("#previous")
-    page.click("#play")
+    page.keyboard.press("ArrowLeft")
+    page.keyboard.press("Home")
+    assert page.input_value("#step") == "0"
+    page.select_option("#speed", "4")
+    page.keyboard.press(" ")
+    assert page.inner_text("#play") == "❚❚ pause"
     wait_for(
         lambda: (page.wait_for_timeout(100), page.input_value("#step") == "2")[1],
         timeout=5,
         what="play to reach the last step",
     )
+    wait_for(lambda: page.inner_text("#play") == "▶ play", timeout=5, what="play to stop at the end")
     assert page.get_by_text("step", exact=True).count() == 1  # the plot's x-axis title
     page.close()
 
@@ -171,19 +216,29 @@ def test_the_viewer_streams_step_frames_to_chromium_and_steps_per_page(browser, 
         other.goto(f"http://127.0.0.1:{viewer.server.get_port()}")
         wait_for(lambda: len(viewer.pages) == 2, what="a second page")
         before = len(images)
-        slider = page.get_by_role("slider").first
-        slider.focus()
-        page.keyboard.press("ArrowRight")
+        page.keyboard.press("ArrowRight")  # the viewer's key (a viser command), not the slider's
         first_page = min(viewer.pages.values(), key=lambda p: p.client.client_id)
         wait_for(lambda: first_page.step == 1, what="the first page at step 1")
         wait_for(lambda: (page.wait_for_timeout(100), len(images) > before)[1], what="the step-1 frames")
         assert max(viewer.pages.values(), key=lambda p: p.client.client_id).step == 0  # per page
         page.wait_for_timeout(1000)
+        assert first_page.step == 1  # one key press, one step
         assert page.get_by_text("step 1 of").count() >= 1
         assert page.get_by_text("finished at step 1").count() == 0
         assert np.abs(screenshot(page).astype(int) - shot.astype(int)).mean() > 0.5  # the picture changed
-        cursor = first_page.plot.data[-1]
-        assert np.nanargmax(cursor) == 1  # the plot's cursor on the current step
+        x, cursor = first_page.plot.data[0], first_page.plot.data[-1]
+        drawn = np.flatnonzero(~np.isnan(cursor))
+        assert list(x[drawn]) == [1.0, 1.0] and cursor[drawn[0]] < cursor[drawn[1]]  # a vertical line
+        page.get_by_role("button", name="step ▶").click()
+        wait_for(lambda: first_page.step == 2, what="the step button")
+        page.keyboard.press("ArrowLeft")
+        wait_for(lambda: first_page.step == 1, what="the left key")
+        first_page.speed.value = "0.25×"  # a step every 3.2 s: time to see the pause button
+        page.keyboard.press("Space")
+        wait_for(lambda: first_page.playing, what="Space to play")
+        page.get_by_role("button", name=PAUSE).wait_for()
+        wait_for(lambda: first_page.step == 2 and not first_page.playing, timeout=10, what="play to the end")
+        page.get_by_role("button", name=PLAY).wait_for()
         other.close()
         page.close()
     finally:

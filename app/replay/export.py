@@ -1,6 +1,8 @@
-"""One self-contained HTML file of one or more sessions: every step's frame (overlay and actor
-drawn) embedded, a large step slider, play/pause, the per-step facts and an SVG rC plot with
-axis titles, legend, target line and a cursor on the current step; no server, no network.
+"""One self-contained HTML file of one or more sessions, laid out as the viewer: every step's frame
+(cropped to the cloth, mWORD's recorded decision and the actor drawn) filling the window's height,
+beside them an SVG rC plot (axes fitted to the data, legend naming each session whole, target
+line, a vertical cursor on the current step); a step slider, play/pause, speed, and the keys
+Space, ←/→, Home/End; no server, no network.
 
 Session text (policy names, messages) is data, never markup: it travels as JSON inside
 <script type="application/json"> with every "<" written "\\u003c" (so no text can close the
@@ -19,7 +21,7 @@ from robot.image_files import encode_image
 
 from ..evaluation.results import recorded_stop_rule
 from ..session import SessionError, load_session
-from .steps import relatives, render_step, session_config, session_title
+from .steps import crop_box, relatives, render_step, series_label, session_config, session_title
 from .viewer import hex_colour
 
 
@@ -44,6 +46,7 @@ def export_html(folders: list[Path], out: Path) -> Path:
             raise SessionError(f"{session.folder}: the session has no steps yet")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    box = crop_box(sessions, [session_config(s) for s in sessions])
     head, tail = TEMPLATE.split("__DATA__")
     try:
         with open(out, "w", encoding="utf-8") as page:
@@ -52,11 +55,12 @@ def export_html(folders: list[Path], out: Path) -> Path:
                 page.write(("," if k else "") + '{"frames":[')
                 config, captions = session_config(session), []
                 for i in range(len(session.steps)):
-                    step = render_step(session, i, config)
+                    step = render_step(session, i, config, box)
                     page.write(("," if i else "") + script_json(_jpeg_data_uri(step.image)))
                     captions.append(step.text)
                 rest = {
                     "title": session_title(session),
+                    "label": series_label(session, sessions),
                     "colour": hex_colour(session.header.policy),
                     "captions": captions,
                     "relatives": relatives(session),
@@ -76,33 +80,52 @@ TEMPLATE = """<!doctype html>
 <meta http-equiv="Content-Security-Policy"
  content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
 <style>
- body { font-family: system-ui, sans-serif; margin: 1em 1.5em; color: #222; }
- .row { display: flex; gap: 1em; }
- .column { flex: 1 1 0; min-width: 0; }
- .column img { width: 100%; max-height: 72vh; object-fit: contain; border: 1px solid #ccc; background: #333; }
- .caption { font-size: 0.9em; min-height: 2.6em; }
- .controls { margin: 0.6em 0; display: flex; gap: 0.8em; align-items: center; }
- .controls input[type=range] { flex: 1; height: 2em; }
- button { font-size: 1em; padding: 0.3em 0.9em; }
- svg { background: #fafafa; border: 1px solid #ddd; width: 100%; max-width: 900px; height: auto; }
+ html, body { height: 100%; margin: 0; }
+ body { font-family: system-ui, sans-serif; color: #222; display: flex; flex-direction: column; }
+ .controls { padding: 0.4em 1em; display: flex; gap: 0.6em; align-items: center;
+   border-bottom: 1px solid #ddd; }
+ .controls input[type=range] { flex: 1; height: 1.6em; }
+ .layout { flex: 1; min-height: 0; display: flex; gap: 1em; padding: 0.6em 1em; }
+ .images { flex: 1 1 auto; min-width: 0; display: flex; gap: 0.8em; }
+ .column { flex: 1 1 0; min-width: 0; display: flex; flex-direction: column; }
+ .column h3 { margin: 0 0 0.3em; font-size: 0.95em; overflow-wrap: anywhere; }
+ .column img { width: 100%; height: auto; max-height: calc(100vh - 9em); object-fit: contain;
+   object-position: left top; }
+ .caption { font-size: 0.85em; min-height: 2.6em; margin-top: 0.3em; }
+ .side { flex: 0 0 clamp(270px, 27vw, 400px); overflow-y: auto; }
+ .legend { list-style: none; padding: 0; margin: 0.4em 0; font-size: 0.85em; }
+ .legend li { display: flex; gap: 0.5em; align-items: center; margin: 0.2em 0; overflow-wrap: anywhere; }
+ .swatch { flex: 0 0 2.2em; height: 0; border-top-width: 3px; }
+ .keys { font-size: 0.8em; color: #555; }
+ button, select { font-size: 1em; padding: 0.25em 0.7em; }
+ svg { background: #fafafa; border: 1px solid #ddd; width: 100%; height: auto; }
 </style></head>
 <body>
 <script type="application/json" id="data">__DATA__</script>
 <div class="controls">
- <button id="play">▶ play</button>
- <button id="previous">◀</button>
+ <button id="previous" title="previous step (←)">◀</button>
+ <button id="play" title="play / pause (Space)">▶ play</button>
+ <button id="next" title="next step (→)">▶|</button>
  <input id="step" type="range" min="0" value="0" aria-label="step">
- <button id="next">▶|</button>
  <span id="label">step 0</span>
+ <label>speed <select id="speed" aria-label="speed">
+  <option value="0.25">0.25×</option><option value="0.5">0.5×</option><option value="1" selected>1×</option>
+  <option value="2">2×</option><option value="4">4×</option></select></label>
 </div>
-<div class="row" id="columns"></div>
-<svg id="plot" viewBox="0 0 900 300"></svg>
+<div class="layout">
+ <div class="images" id="columns"></div>
+ <div class="side">
+  <svg id="plot" viewBox="0 0 360 280"></svg>
+  <ul class="legend" id="legend"></ul>
+  <div class="keys">Keys: Space play / pause · ← / → step · Home / End first / last step</div>
+ </div>
+</div>
 <script>
 const columns = JSON.parse(document.getElementById("data").textContent);
 const longest = Math.max(...columns.map(c => c.frames.length));
 const slider = document.getElementById("step");
 slider.max = longest - 1;
-const container = document.getElementById("columns");
+const container = document.getElementById("columns"), legend = document.getElementById("legend");
 columns.forEach((column, k) => {
   const div = document.createElement("div");
   div.className = "column";
@@ -115,38 +138,54 @@ columns.forEach((column, k) => {
   caption.className = "caption"; caption.id = "caption-" + k;
   div.append(title, img, caption);
   container.appendChild(div);
+  const item = document.createElement("li"), swatch = document.createElement("span"),
+        name = document.createElement("span");
+  swatch.className = "swatch";
+  swatch.style.borderTop = `3px ${k ? "dashed" : "solid"} ${column.colour}`;
+  name.textContent = column.label;
+  item.append(swatch, name); legend.appendChild(item);
 });
+const targetItem = document.createElement("li"), targetSwatch = document.createElement("span"),
+      targetName = document.createElement("span");
+targetSwatch.className = "swatch"; targetSwatch.style.borderTop = "2px dotted #888";
+targetName.textContent = "target rC " + columns[0].target;
+targetItem.append(targetSwatch, targetName); legend.appendChild(targetItem);
 const NS = "http://www.w3.org/2000/svg", svg = document.getElementById("plot");
-const W = 900, H = 300, L = 50, R = 20, T = 12 + 16 * columns.length, B = 40, last = Math.max(1, longest - 1);
-const px = i => L + i / last * (W - L - R), py = r => H - B - Math.min(r, 1.05) / 1.05 * (H - T - B);
+const W = 360, H = 280, L = 46, R = 12, T = 24, B = 40, last = Math.max(1, longest - 1);
+const values = columns.flatMap(c => c.relatives).concat([columns[0].target]);
+const pad = Math.max(0.01, 0.08 * (Math.max(...values) - Math.min(...values)));
+const low = Math.floor((Math.min(...values) - pad) * 100) / 100;
+const high = Math.ceil((Math.max(...values) + pad) * 100) / 100;
+const px = i => L + i / last * (W - L - R), py = r => H - B - (r - low) / (high - low) * (H - T - B);
 function add(tag, attrs, text) {
   const e = document.createElementNS(NS, tag);
   for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
   if (text !== undefined) e.textContent = text;
   svg.appendChild(e); return e;
 }
-for (let y = 0; y <= 1.0001; y += 0.25) {
+add("text", {x: W / 2, y: 15, "font-size": 13, "text-anchor": "middle"}, "Relative coverage (rC) per step");
+const tick = (high - low) / 5;
+for (let k = 0; k <= 5; k++) {
+  const y = low + k * tick;
   add("line", {x1: L, x2: W - R, y1: py(y), y2: py(y), stroke: "#ddd"});
   add("text", {x: L - 6, y: py(y) + 4, "font-size": 11, "text-anchor": "end"}, y.toFixed(2));
 }
-for (let i = 0; i <= last; i += Math.max(1, Math.ceil(last / 12))) {
+for (let i = 0; i <= last; i += Math.max(1, Math.ceil(last / 8))) {
   add("text", {x: px(i), y: H - B + 16, "font-size": 11, "text-anchor": "middle"}, String(i));
 }
 add("text", {x: (L + W - R) / 2, y: H - 6, "font-size": 12, "text-anchor": "middle"}, "step");
 const middle = (T + H - B) / 2;
-add("text", {x: 14, y: middle, "font-size": 12, transform: `rotate(-90 14 ${middle})`}, "rC");
+add("text", {x: 12, y: middle, "font-size": 12, transform: `rotate(-90 12 ${middle})`}, "rC");
 const target = columns[0].target;
-add("line", {x1: L, x2: W - R, y1: py(target), y2: py(target), stroke: "#888", "stroke-dasharray": "4 3"});
-add("text", {x: W - R, y: py(target) - 4, "font-size": 10, "text-anchor": "end"}, "target " + target);
+add("line", {x1: L, x2: W - R, y1: py(target), y2: py(target), stroke: "#888", "stroke-dasharray": "2 3"});
 columns.forEach((column, k) => {
   add("polyline", {fill: "none", stroke: column.colour, "stroke-width": 2, "stroke-dasharray": k ? "6 4" : "",
     points: column.relatives.map((r, i) => `${px(i)},${py(r)}`).join(" ")});
-  add("text", {x: L + 8, y: 14 + 16 * k, "font-size": 12, fill: column.colour},
-      (k ? "- - " : "— ") + column.title);
 });
 const cursor = add("line", {x1: L, x2: L, y1: T, y2: H - B, stroke: "#000", "stroke-width": 1.5,
                              id: "cursor"});
 function show(step) {
+  step = Math.max(0, Math.min(longest - 1, step));
   slider.value = step;
   document.getElementById("label").textContent = `step ${step} of ${longest - 1}`;
   cursor.setAttribute("x1", px(step)); cursor.setAttribute("x2", px(step));
@@ -158,19 +197,33 @@ function show(step) {
   });
 }
 let timer = null;
-const play = document.getElementById("play");
-play.onclick = () => {
-  if (timer) { clearInterval(timer); timer = null; play.textContent = "▶ play"; return; }
+const play = document.getElementById("play"), speed = document.getElementById("speed");
+function pause() { clearTimeout(timer); timer = null; play.textContent = "▶ play"; }
+function advance() {
+  const next = Number(slider.value) + 1;
+  if (next > longest - 1) { pause(); return; }
+  show(next);
+  timer = setTimeout(advance, 800 / Number(speed.value));
+}
+function toggle() {
+  if (timer) { pause(); return; }
+  if (Number(slider.value) >= longest - 1) show(0);  // play again from the start
   play.textContent = "❚❚ pause";
-  timer = setInterval(() => {
-    const next = Number(slider.value) + 1;
-    if (next > longest - 1) { play.onclick(); return; }
-    show(next);
-  }, 800);
-};
+  timer = setTimeout(advance, 800 / Number(speed.value));
+}
+const step = delta => { pause(); show(Number(slider.value) + delta); };
+play.onclick = toggle;
 slider.addEventListener("input", () => show(Number(slider.value)));
-document.getElementById("previous").onclick = () => show(Math.max(0, Number(slider.value) - 1));
-document.getElementById("next").onclick = () => show(Math.min(longest - 1, Number(slider.value) + 1));
+document.getElementById("previous").onclick = () => step(-1);
+document.getElementById("next").onclick = () => step(1);
+document.addEventListener("keydown", event => {
+  if (event.target === speed || event.altKey || event.ctrlKey || event.metaKey) return;
+  const keys = {" ": toggle, ArrowLeft: () => step(-1), ArrowRight: () => step(1),
+                Home: () => step(-longest), End: () => step(longest)};
+  if (!(event.key in keys)) return;
+  event.preventDefault();  // no page scroll, no second step from a focused slider or button
+  keys[event.key]();
+});
 show(0);
 </script>
 </body></html>

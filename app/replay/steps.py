@@ -1,6 +1,8 @@
-"""One session step as the replay shows it: the stored frame with mWORD's analysis re-run on it
-(with the session's own config), the action taken from it (recorded in the next step) in its
-actor's colour, the actor's name on the image, and the step's facts in one line.
+"""One session step as the replay shows it: the stored frame cropped to the cloth, mWORD's decision
+as recorded when the step ran (`MwordSummary`: the centre block and the centre of mass — never
+re-computed from the lossy JPEG, which would show a decision the trial did not make), the action
+taken from it (recorded in the next step) in its actor's colour, the actor's name on the image,
+and the step's facts in one line.
 
 A frame that is missing, unreadable or outside the session folder becomes a placeholder with the
 reason, so one bad file never makes a whole session unviewable. Sessions of every readable format
@@ -15,16 +17,18 @@ from datetime import datetime
 import cv2
 import numpy as np
 
-from perception import MwordConfig, OverlayLayers, PerceptionError, analyze, draw_overlay
+from perception import MwordConfig
 from perception.errors import USER_ERRORS, ConfigError
-from perception.overlay import BLACK, WHITE, actor_colour, draw_action
+from perception.overlay import BLACK, MAGENTA, WHITE, actor_colour, draw_action
+from perception.segmentation import segment_cloth
 from robot.image_files import read_image
 
-from ..records import StepRecord
+from ..records import MwordSummary, StepRecord
 from ..session import Session
 
-LAYERS = OverlayLayers(action=False)
 PLACEHOLDER_SIDE = 1280
+CROP_MARGIN = 0.04  # of the cloth's larger side, kept around it: room for a push that starts off it
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive) in frame pixels
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,73 @@ def load_frame(session: Session, step: StepRecord) -> tuple[np.ndarray | None, s
         return None, str(error)
 
 
+def cloth_box(session: Session, config: MwordConfig) -> Box | None:
+    """Where the cloth lies in the session's first and last frames (their union); None when
+    neither frame shows cloth. Only the segmentation runs (for the crop), never mWORD's analysis."""
+    found: list[Box] = []
+    for step in (session.steps[0], session.steps[-1]):
+        image, _ = load_frame(session, step)
+        if image is None:
+            continue
+        mask = segment_cloth(image, config.hsv, config.auto_segmentation)
+        if mask.all() or not mask.any():
+            continue
+        ys, xs = np.nonzero(mask)
+        found.append((int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1))
+    return union(found)
+
+
+def union(boxes: list[Box]) -> Box | None:
+    if not boxes:
+        return None
+    return (
+        min(b[0] for b in boxes),
+        min(b[1] for b in boxes),
+        max(b[2] for b in boxes),
+        max(b[3] for b in boxes),
+    )
+
+
+def crop_box(sessions: list[Session], configs: list[MwordConfig]) -> Box | None:
+    """One square crop for sessions shown side by side (the same camera): around the union of
+    their cloth, `CROP_MARGIN` beyond it, inside the frame; so each image is the same size and the
+    same place on the table. None (the whole frame) when no frame shows cloth."""
+    cloth = union([b for s, c in zip(sessions, configs, strict=True) if (b := cloth_box(s, c)) is not None])
+    if cloth is None:
+        return None
+    x0, y0, x1, y1 = cloth
+    width, height = image_size(sessions[0])
+    side = min(round(max(x1 - x0, y1 - y0) * (1 + 2 * CROP_MARGIN)), width, height)
+    left = min(max(0, (x0 + x1 - side) // 2), width - side)
+    top = min(max(0, (y0 + y1 - side) // 2), height - side)
+    return left, top, left + side, top + side
+
+
+def draw_summary(image: np.ndarray, summary: MwordSummary, grid: tuple[int, int]) -> None:
+    """mWORD's recorded decision: its centre block (a white box) and the cloth's centre of mass (a
+    magenta cross), in the overlay's colours (perception.overlay)."""
+    scale = max(1, round(min(image.shape[:2]) / 360))
+    block_h, block_w = image.shape[0] / grid[0], image.shape[1] / grid[1]
+    r, c = summary.center_block
+    top_left = (int(c * block_w), int(r * block_h))
+    bottom_right = (int((c + 1) * block_w), int((r + 1) * block_h))
+    cv2.rectangle(image, top_left, bottom_right, BLACK, 4 * scale)
+    cv2.rectangle(image, top_left, bottom_right, WHITE, 2 * scale)
+    com = (round(summary.com[0]), round(summary.com[1]))
+    cv2.drawMarker(image, com, BLACK, cv2.MARKER_CROSS, 16 * scale, 4 * scale, cv2.LINE_AA)
+    cv2.drawMarker(image, com, MAGENTA, cv2.MARKER_CROSS, 14 * scale, 2 * scale, cv2.LINE_AA)
+
+
+def crop(image: np.ndarray, box: Box | None) -> np.ndarray:
+    """The box's part of a frame of the session's size (a placeholder is left whole)."""
+    if box is None:
+        return image
+    x0, y0, x1, y1 = box
+    if image.shape[1] < x1 or image.shape[0] < y1:
+        return image
+    return np.ascontiguousarray(image[y0:y1, x0:x1])
+
+
 def label(image: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
     """The actor's name on the image, in its colour, on a dark band."""
     (width, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.85, 2)
@@ -95,6 +166,14 @@ def step_facts(session: Session, index: int) -> str:
     parts = [f"step {step.step} of {len(steps) - 1}", f"coverage {step.coverage:.4f}"]
     if step.relative_coverage is not None:
         parts.append(f"rC {step.relative_coverage:.3f}")
+    if step.mword is not None:
+        r, c = step.mword.center_block
+        parts.append(
+            f"mWORD: centre block ({r}, {c}), peak magnitude {step.mword.max_magnitude:.2f}, "
+            f"{step.mword.operation_rule}"
+        )
+    elif step.problem:
+        parts.append(f"no analysis: {step.problem}")
     if step.ended:
         try:
             parts.append(datetime.fromisoformat(step.ended).strftime("%H:%M:%S"))
@@ -136,23 +215,36 @@ def actor_of(session: Session, index: int) -> str:
     return session.header.policy
 
 
-def render_step(session: Session, index: int, config: MwordConfig) -> ReplayStep:
+def render_step(session: Session, index: int, config: MwordConfig, box: Box | None = None) -> ReplayStep:
+    """The step's frame with what was recorded drawn on it, then cut to `box` (`crop_box`)."""
     step = session.steps[index]
     image, problem = load_frame(session, step)
     if image is None:
-        return ReplayStep(
-            placeholder(image_size(session), problem), step_facts(session, index) + f" · {problem}"
-        )
-    try:
-        image = draw_overlay(image, analyze(image, config), LAYERS)
-    except PerceptionError:
-        pass  # no cloth in view: show the frame as it was
+        width, height = image_size(session) if box is None else (box[2] - box[0], box[3] - box[1])
+        return ReplayStep(placeholder((width, height), problem), step_facts(session, index) + f" · {problem}")
+    if step.mword is not None:
+        draw_summary(image, step.mword, config.grid)
     taken = session.steps[index + 1].pixels if index + 1 < len(session.steps) else None
     actor = actor_of(session, index)
     if taken:
         draw_action(image, taken[0], taken[1], actor)
+    image = crop(image, box)
     label(image, actor, actor_colour(actor))
     return ReplayStep(image, step_facts(session, index))
+
+
+def _who_on_what(session: Session) -> str:
+    header = session.header
+    where = f"{header.task} seed {header.seed}" if header.task else header.backend
+    return f"{header.policy} · {where}" + (f" · arm {header.pair_arm}" if header.pair_id else "")
+
+
+def series_label(session: Session, sessions: list[Session]) -> str:
+    """A plot legend's name for the session: who, on what (and which arm), whole — with the
+    session id only when two sessions would otherwise read the same."""
+    text = _who_on_what(session)
+    twins = sum(_who_on_what(other) == text for other in sessions)
+    return text if twins < 2 else f"{text} · {session.header.id}"
 
 
 def session_title(session: Session) -> str:
