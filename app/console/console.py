@@ -89,6 +89,7 @@ class Console:
             self, self.snapshot, self.state.settings, self.actors, self.ops.sim, self.layout, people
         )
         self.server = start_server(host, port, token)
+        self.pages.frames.loop = self.server.get_event_loop()  # frames are queued on viser's loop
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )

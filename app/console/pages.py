@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 import viser
 
@@ -20,6 +19,7 @@ from ..policies import HUMAN, available_policies
 from . import status
 from .commands import ConsoleSnapshot, Handler, PageCommands
 from .control import check_before_cast
+from .frames import FrameSender, encode_jpeg
 from .panel import SETTINGS, ClientPanel, PanelView
 from .picture import Marks, Picture
 from .settings import NUMBERS, TrialSettings, check_sent
@@ -73,6 +73,7 @@ class Pages:
         self.settings, self.actors, self.sim, self.layout = settings, actors, sim, layout
         self.pages: dict[int, Page] = {}
         self.picture = Picture()
+        self.frames = FrameSender()  # its loop is attached once the server runs (Console)
         self._lock = threading.Lock()
         self._refreshing = threading.RLock()
 
@@ -246,7 +247,7 @@ class Pages:
         marks = self.marks(snap)
         with self._lock:
             pages = list(self.pages.values())
-        composed: dict[tuple, np.ndarray] = {}
+        composed: dict[tuple, bytes] = {}  # one JPEG per distinct picture, for every page showing it
         sent = 0
         drawn = (
             id(marks.observation),
@@ -262,8 +263,8 @@ class Pages:
             if page.last_image is image and page.last_marks == key:
                 continue
             if key not in composed:
-                composed[key] = cv2.cvtColor(self.picture.compose(image, marks, flags), cv2.COLOR_BGR2RGB)
-            page.image.image = composed[key]
+                composed[key] = encode_jpeg(self.picture.compose(image, marks, flags))
+            self.frames.send(page.image, composed[key])
             page.last_image, page.last_marks = image, key
             sent += 1
         return sent
