@@ -4,6 +4,10 @@ Some backends must be read from one thread (MuJoCo's GL context belongs to its c
 RealSense pipeline is best drained continuously), so one reader thread owns the camera.
 `latest()` never blocks (the live view); `read()` waits for a frame whose capture began after
 the call, so the engine never measures coverage on a picture taken before the push ended.
+
+A camera whose depth is a separate render (`ColourOnRequest`: the simulated one) renders it only
+for a frame some `read()` waits for: the live view shows colour alone, and the depth render was a
+third of a live sim frame's cost. Frames read are always whole.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import threading
 import time
 
 from .geometry import CameraIntrinsics
-from .protocols import Camera, DeviceUnavailable, Frame
+from .protocols import Camera, ColourOnRequest, DeviceUnavailable, Frame
 from .rig import Rig
 
 
@@ -24,6 +28,9 @@ class LiveCamera:
         self._condition = threading.Condition()
         self._latest: Frame | None = None
         self._latest_began = -1.0
+        self._latest_whole = False  # the latest frame has everything `read` gives (depth too)
+        self._readers = 0  # `read` calls waiting for a frame
+        self._colour_only = isinstance(camera, ColourOnRequest)
         self._error: BaseException | None = None
         self._running = True
         self._thread = threading.Thread(target=self._run, name="live-camera", daemon=True)
@@ -36,16 +43,22 @@ class LiveCamera:
     def _run(self) -> None:
         try:
             while self._running:
-                began = time.monotonic()
+                with self._condition:
+                    began = time.monotonic()
+                    whole = self._readers > 0 or not self._colour_only
                 try:
-                    frame = self.camera.read()
+                    if whole:
+                        frame = self.camera.read()
+                    else:
+                        assert isinstance(self.camera, ColourOnRequest)
+                        frame = self.camera.read_colour()
                 except BaseException as error:  # surfaced to readers; the thread ends
                     with self._condition:
                         self._error = error
                         self._condition.notify_all()
                     return
                 with self._condition:
-                    self._latest, self._latest_began = frame, began
+                    self._latest, self._latest_began, self._latest_whole = frame, began, whole
                     self._condition.notify_all()
                 time.sleep(max(0.0, self.period - (time.monotonic() - began)))
         finally:
@@ -58,11 +71,20 @@ class LiveCamera:
             return self._latest
 
     def read(self, timeout: float = 10.0) -> Frame:
-        asked = time.monotonic()
         with self._condition:
-            ready = self._condition.wait_for(
-                lambda: self._error is not None or self._latest_began >= asked or not self._running, timeout
-            )
+            asked = time.monotonic()  # under the lock: a capture that began later counts this reader
+            self._readers += 1
+            try:
+                ready = self._condition.wait_for(
+                    lambda: (
+                        self._error is not None
+                        or (self._latest_began >= asked and self._latest_whole)
+                        or not self._running
+                    ),
+                    timeout,
+                )
+            finally:
+                self._readers -= 1
             if self._error is not None:
                 raise DeviceUnavailable(f"the camera stopped: {self._error}") from self._error
             if not ready or self._latest is None:

@@ -60,6 +60,14 @@ class Camera(Protocol):
     def close(self) -> None: ...
 
 
+@runtime_checkable
+class ColourOnRequest(Protocol):
+    """A camera whose depth costs a separate render (the simulated one): `read_colour` skips it,
+    for frames only shown, never measured (robot.live)."""
+
+    def read_colour(self) -> Frame: ...
+
+
 @dataclass(frozen=True)
 class Push:
     """One press–drag–lift in the robot base frame — the only shape a push has, from the policy's

@@ -61,3 +61,21 @@ def test_live_camera_reads_wait_for_a_fresh_frame_and_surface_errors(tmp_path):
                 live.read(timeout=2)
     finally:
         live.close()
+
+
+def test_the_live_sim_camera_renders_depth_only_for_frames_read():
+    """The live view shows colour; the depth render (a third of a sim frame) is made only for a
+    frame the engine reads, and every frame read has it."""
+    from robot.live import with_live_camera
+    from robot.sim.rig import open_sim_rig
+
+    from .headless import wait_for
+
+    rig, live = with_live_camera(open_sim_rig())
+    try:
+        shown = wait_for(live.latest, what="a live frame")
+        assert shown.depth_m is None
+        read = live.read()
+        assert read.depth_m is not None and read.depth_m.shape == read.image.shape[:2]
+    finally:
+        rig.close()

@@ -84,20 +84,29 @@ class SimCamera:
     def read(self) -> Frame:
         """A render of the current state; while nothing moved the last render is returned again
         (same index), which keeps an idle console from spending half a core on identical frames."""
+        return self._read(self.depth)
+
+    def read_colour(self) -> Frame:
+        """`read` without the depth render (a third of a frame's render time): for the live view,
+        which shows frames and never measures them (robot.live)."""
+        return self._read(False)
+
+    def _read(self, depth: bool) -> Frame:
         renderer = self._ensure_renderer()
         self.world.reader_waiting.set()
         with self.world.lock:
             self.world.reader_waiting.clear()
             version = self.world.version
-            if self._last is not None and self._last_version == version:
-                return self._last
+            last = self._last
+            if last is not None and self._last_version == version and (last.depth_m is not None or not depth):
+                return last
             renderer.update_scene(self.world.data, camera="top")
             finger = self.world.finger_position()
             sim_time = float(self.world.data.time)
             checksum = zlib.crc32(self.world.data.qpos.tobytes())
         self._set_shadows(renderer.scene, finger)
         rgb = self._add_noise(renderer.render(), checksum)
-        depth = self._render_depth(renderer) if self.depth else None
+        depth_m = self._render_depth(renderer) if depth else None
         self._index += 1
         self._last_version = version
         self._last = Frame(
@@ -106,7 +115,7 @@ class SimCamera:
             base_T_cam=self.base_T_cam,
             timestamp=sim_time if sim_time else time.time(),
             index=self._index,
-            depth_m=depth,
+            depth_m=depth_m,
         )
         return self._last
 
