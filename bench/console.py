@@ -141,6 +141,7 @@ def measure_pushes(console: Console, page, pushes: int) -> tuple[list[float], li
         trial = engine.trial
         assert trial is not None
         if trial.stop is not None:
+            print(f"Execute feedback: {trial.policy} trial stopped after {trial.steps} steps ({trial.stop})")
             break
         steps = trial.steps
         box = page.get_by_role("button", name="Execute").bounding_box()
@@ -208,6 +209,8 @@ def measure(
             if pushes:
                 console.state.settings.actor = "mword"
                 console.state.settings.max_steps = pushes + 1
+                # mWORD flattens easy seed 0 past rC 0.99 in two pushes: only the step budget ends it
+                console.state.settings.target_rc = 1.0
                 page.get_by_role("button", name="Start trial (reset / crumple)").click()
                 feedback = measure_pushes(console, page, pushes)
             browser.close()
