@@ -316,3 +316,29 @@ def test_closing_the_controllers_page_mid_auto_run_ends_it(browser, console):
     wait_for(lambda: not console.engine.busy, timeout=30, what="the push in flight to end")
     assert console.engine.trial.steps <= at_loss + 1  # only the push already under way finished
     assert console.engine.trial.stop is None  # it did not run on to the stop rule
+
+
+def test_the_pinned_header_keeps_estop_in_view_when_scrolled_at_1100x700(browser, console):
+    page, client = open_page(browser, console, 1100, 700)
+    take_control(page, console, client)
+    start = page.get_by_role("button", name=START)
+    before = start.bounding_box()
+    page.get_by_text("Overlay (this page only)").scroll_into_view_if_needed()  # the panel's far end
+    page.get_by_text("Overlay (this page only)").click()  # open: the panel grows further
+    page.get_by_text("Heatmap: wrinkle").scroll_into_view_if_needed()
+    after = start.bounding_box()
+    assert after is None or after["y"] < before["y"] - 100  # the control panel did scroll
+    estop = page.get_by_role("button", name="E-STOP", exact=True)
+    expect(estop).to_be_in_viewport()
+    expect(page.get_by_text("You have control")).to_be_in_viewport()
+    expect(page.get_by_text(f"You are client {client.client_id}")).to_be_in_viewport()  # the strip
+    estop.click()
+    wait_for(lambda: console.rig.robot.estopped(), what="the e-stop from the pinned button")
+    release = page.get_by_role("button", name="Release e-stop / recover")
+    expect(release).to_be_in_viewport()
+    release.click()
+    wait_for(lambda: not console.rig.robot.estopped(), what="the e-stop released")
+    expect(page.get_by_text("You have control")).to_be_visible()  # the banner is back from red
+    page.keyboard.press("s")  # the documented shortcut, with no field focused
+    wait_for(lambda: console.rig.robot.estopped(), what="the e-stop from the S key")
+    page.close()

@@ -32,6 +32,9 @@ class PageCommands(Protocol):
 
     def release_control(self, event: Any) -> None: ...
 
+    def request_control(self, event: Any) -> None:
+        """An observer asks the page with control to hand it over (told there, sticky)."""
+
     def start_trial(self, event: Any) -> None: ...
 
     def execute(self, event: Any) -> None: ...

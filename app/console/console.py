@@ -235,6 +235,23 @@ class Console:
         self.control.take(event.client_id)
         self.broadcast("Control", f"{self.who(event.client_id)} has control", "green")
 
+    def request_control(self, event: Any) -> None:
+        holder = self.control.holder
+        if holder is None:
+            raise ActionError("nobody has control: press Take control")
+        if holder == event.client_id:
+            raise ActionError("you have control already")
+        page = self.server.get_clients().get(holder)
+        who = self.who(event.client_id)
+        self.notify(
+            page,
+            "Control requested",
+            f"{who} asks for control: press Release control to hand it over",
+            "yellow",
+            sticky=True,
+        )
+        self.notify(event.client, "Control requested", f"asked {self.who(holder)} to release control", "blue")
+
     def release_control(self, event: Any) -> None:
         self.control.lose(event.client_id, "released")
         with self.lock:

@@ -99,6 +99,8 @@ class Pages:
         panel.estop.on_click(guard(do.estop, needs_control=False))
         panel.release_estop.on_click(guard(do.release_estop))
         panel.take.on_click(guard(do.take_control, needs_control=False))
+        panel.request.on_click(guard(do.request_control, needs_control=False))
+        panel.estop_key.on_trigger(guard(do.estop, needs_control=False))
         panel.release.on_click(guard(do.release_control))
         panel.start.on_click(guard(do.start_trial))
         panel.execute.on_click(guard(do.execute))

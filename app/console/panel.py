@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import viser
@@ -37,7 +37,11 @@ LAYERS = (
     ("com", "Centre of mass"),
     ("action", "Proposal / plan"),
 )
-SHORTCUTS = "**Keys:** Enter = Execute · Esc = cancel clicks"
+ESTOP_KEY: Literal["S"] = "S"  # a letter no field is focused for; viser ignores hotkeys while typing
+SHORTCUTS = (
+    f"**Keys:** {ESTOP_KEY} = E-STOP · Enter = Execute · Esc = cancel clicks (not while typing in a field)"
+)
+HEADER = "E-stop · control · status"
 
 
 @dataclass(frozen=True)
@@ -79,12 +83,25 @@ class ClientPanel:
         self.client = client
         gui = client.gui
         self._sent: dict[tuple[int, str], Any] = {}
-        self.banner = gui.add_html("")
-        self.estop = gui.add_button("E-STOP", color="red", hint="Stop robot motion now (anyone may press it)")
-        self.release_estop = gui.add_button("Release e-stop / recover", color="orange", visible=False)
-        self.take = gui.add_button("Take control", color="violet")
-        self.release = gui.add_button("Release control", color="gray")
-        self.status = gui.add_markdown("")
+        # The header is a panel of its own, docked above the scrolling control panel: E-STOP, whose
+        # the console is and what it does stay on screen at any scroll and window size (issue 21).
+        self.header = gui.add_panel()
+        with self.header.add_tab(HEADER):
+            self.banner = gui.add_html("")
+            self.estop = gui.add_button(
+                "E-STOP", color="red", hint=f"Stop robot motion now (anyone may press it; key {ESTOP_KEY})"
+            )
+            self.release_estop = gui.add_button("Release e-stop / recover", color="orange", visible=False)
+            self.take = gui.add_button("Take control", color="violet")
+            self.request = gui.add_button(
+                "Request control", color="violet", hint="Ask the page with control to hand it over"
+            )
+            self.release = gui.add_button("Release control", color="gray")
+            self.status = gui.add_markdown("")
+        self.header.dock_above(gui.main_panel)  # the console docks the main panel right first
+        self.estop_key = gui.add_command(
+            "E-STOP", hotkey=ESTOP_KEY, description="Stop robot motion now (anyone may press it)"
+        )
         self.study_folder = gui.add_folder("Study", visible=study)
         self.study_start: Any = None  # the study's Start button, when the console walks a plan
         self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
@@ -205,6 +222,7 @@ class ClientPanel:
             self.update(box, "disabled", view.blind)
         self.update(self.cancel, "disabled", observer or view.busy)
         self.update(self.take, "disabled", view.someone_controls)
+        self.update(self.request, "visible", view.someone_controls and observer)
         self.update(self.release, "disabled", observer)
         self.update(self.release_estop, "visible", view.estop)
         self.update(self.release_estop, "disabled", observer)
