@@ -68,7 +68,7 @@ def colour_bar(width: int = 240, height: int = 14) -> np.ndarray:
     return cv2.applyColorMap(ramp, cv2.COLORMAP_VIRIDIS)
 
 
-def _point(p: tuple[float, float]) -> tuple[int, int]:
+def _point(p: tuple[float, float] | np.ndarray) -> tuple[int, int]:
     return int(round(p[0])), int(round(p[1]))
 
 
@@ -132,3 +132,54 @@ LEGEND: tuple[tuple[str, BGR], ...] = (
     ("white box: the most wrinkled (centre) block", WHITE),
     ("magenta cross: the cloth's centre of mass", MAGENTA),
 )
+
+REFUSED_RED: BGR = (40, 40, 230)  # a refused plan: dashed, crossed and labelled, never a solid arrow
+REACH_LABEL = "arm's reach"
+
+
+def draw_label(image: np.ndarray, text: str, anchor: tuple[float, float], colour: BGR) -> None:
+    """White text on a coloured box whose top-left is near `anchor`, kept inside the image."""
+    font, scale, thickness = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
+    (w, h), base = cv2.getTextSize(text, font, scale, thickness)
+    x = int(np.clip(anchor[0], 2, image.shape[1] - w - 8))
+    y = int(np.clip(anchor[1], h + 8, image.shape[0] - base - 4))
+    cv2.rectangle(image, (x - 4, y - h - 5), (x + w + 4, y + base + 3), BLACK, -1)
+    cv2.rectangle(image, (x - 3, y - h - 4), (x + w + 3, y + base + 2), colour, -1)
+    cv2.putText(image, text, (x, y), font, scale, WHITE, thickness, cv2.LINE_AA)
+
+
+def _dashed(
+    image: np.ndarray, a: np.ndarray, b: np.ndarray, colour: BGR, thickness: int, dash: float
+) -> None:
+    length = float(np.hypot(*(b - a)))
+    for t0 in np.arange(0.0, max(length, 1e-9), 2 * dash):
+        p = a + (b - a) * (t0 / max(length, 1e-9))
+        q = a + (b - a) * (min(t0 + dash, length) / max(length, 1e-9))
+        cv2.line(image, _point(p), _point(q), colour, thickness, cv2.LINE_AA)
+
+
+def draw_refused(image: np.ndarray, start: tuple[float, float], end: tuple[float, float], label: str) -> None:
+    """A plan the robot refuses: a dashed red line, a cross at its end and a short label, so it
+    cannot be mistaken for a proposal or a push about to run."""
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    _dashed(image, a, b, BLACK, 6, 8.0)
+    _dashed(image, a, b, REFUSED_RED, 3, 8.0)
+    cv2.circle(image, _point(start), 8, BLACK, -1, cv2.LINE_AA)
+    cv2.circle(image, _point(start), 6, REFUSED_RED, -1, cv2.LINE_AA)
+    cv2.drawMarker(image, _point(end), BLACK, cv2.MARKER_TILTED_CROSS, 24, 6, cv2.LINE_AA)
+    cv2.drawMarker(image, _point(end), REFUSED_RED, cv2.MARKER_TILTED_CROSS, 22, 3, cv2.LINE_AA)
+    draw_label(image, label, (end[0] + 10, end[1] + 24), REFUSED_RED)
+
+
+def draw_reach(image: np.ndarray, outline: tuple[np.ndarray, ...]) -> None:
+    """Where the finger may press (the robot's workspace and reach on the image): a dashed
+    black-and-white boundary, visible on any cloth, labelled once."""
+    for contour in outline:
+        points = contour.reshape(-1, 2).astype(float)
+        for a, b in zip(points, np.roll(points, -1, axis=0), strict=True):
+            cv2.line(image, _point(a), _point(b), BLACK, 3, cv2.LINE_AA)
+            _dashed(image, a, b, WHITE, 1, 6.0)
+    if outline:
+        largest = max(outline, key=cv2.contourArea).reshape(-1, 2)
+        top = largest[np.argmin(largest[:, 1])]
+        draw_label(image, REACH_LABEL, (top[0] + 6, top[1] + 20), (90, 90, 90))

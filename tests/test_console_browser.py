@@ -342,3 +342,69 @@ def test_the_pinned_header_keeps_estop_in_view_when_scrolled_at_1100x700(browser
     page.keyboard.press("s")  # the documented shortcut, with no field focused
     wait_for(lambda: console.rig.robot.estopped(), what="the e-stop from the S key")
     page.close()
+
+
+def out_of_reach_plan(console):
+    """A plan from the cloth's edge straight outward that the robot's guard refuses even shortened
+    (the product's own check picks it, so the test holds on any seed's cloth)."""
+    from app.actions import PixelAction
+    from app.reach import check_plan
+
+    observation, rig = console.engine.last, console.rig
+    ys, xs = np.nonzero(observation.result.mask)
+    centre = np.array([xs.mean(), ys.mean()])
+    for index in (np.argmin(xs), np.argmax(xs), np.argmin(ys), np.argmax(ys)):
+        edge = np.array([xs[index], ys[index]], float)
+        outward = (edge - centre) / np.linalg.norm(edge - centre)
+        start = edge - outward * 8  # just inside the cloth
+        second = start + outward * 40
+        plan = PixelAction.from_clicks(tuple(start), tuple(second), console.engine.config.stretch_px)
+        check = check_plan(plan, observation.frame, rig.table, rig.robot.check_push, 0.5)
+        if not check.allowed:
+            return tuple(start), tuple(second)
+    raise AssertionError("no push outward from the cloth's edge is out of reach at this stretch")
+
+
+def red_pixels(image: np.ndarray) -> int:
+    b, g, r = (image[..., k].astype(int) for k in range(3))
+    return int(np.count_nonzero((r > 170) & (g < 100) & (b < 100)))
+
+
+def test_a_plan_out_of_reach_turns_red_says_why_and_cannot_run(browser, console):
+    page, client = open_page(browser, console, 1100, 700)
+    take_control(page, console, client)
+    console.state.settings.stretch_cm = 50.0  # the longest stretch: outward from the edge, out of reach
+    start_trial(page, console)
+    start, second = out_of_reach_plan(console)
+    off = ~console.engine.last.result.mask
+    off[:40], off[-40:], off[:, :40], off[:, -40:] = False, False, False, False  # clear of the corners
+    ys, xs = np.nonzero(off)
+    click_until(  # off the cloth first: a message that the next click must clear
+        page,
+        console,
+        client,
+        (xs[0], ys[0]),
+        lambda: "on the cloth" in console.messages.get(client.client_id, ""),
+        "the off-cloth click refused",
+    )
+    expect(page.get_by_text("must be on the cloth").first).to_be_visible()
+    close_toasts(page)
+    _, before = settled_canvas(page)
+    click_until(page, console, client, start, lambda: console.state.pending, "the first click")
+    expect(page.get_by_text("must be on the cloth")).to_have_count(0)  # the old message went with it
+    page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
+    click_pixel(page, console, client, second)
+    check = wait_for(lambda: console.state.plan_check, what="the plan checked")
+    assert not check.allowed
+    shown = console.pages.pages[client.client_id]
+    wait_for(lambda: shown.last_marks and shown.last_marks[6] is check, what="the red plan sent")
+    expect(page.get_by_text("of this push is out").first).to_be_in_viewport()  # the reason, in the header
+    expect(page.get_by_role("button", name="Execute")).to_be_disabled()
+    close_toasts(page)
+    _, after = settled_canvas(page)
+    assert red_pixels(after) > red_pixels(before) + 150  # the dashed red line, its cross and label
+    steps = console.engine.trial.steps
+    page.keyboard.press("Escape")
+    expect(page.get_by_text("of this push is out")).to_have_count(0)
+    assert console.engine.trial.steps == steps  # nothing moved
+    page.close()

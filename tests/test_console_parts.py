@@ -361,3 +361,72 @@ def test_sigterm_ends_replay_like_ctrl_c(tmp_path):
     replay.send_signal(signal.SIGTERM)
     stderr = replay.communicate(timeout=30)[1]
     assert replay.returncode == 0 and "Traceback" not in stderr, stderr
+
+
+def look_down_guard():
+    from robot.geometry import CameraIntrinsics, TableGeometry, look_down_pose
+    from robot.protocols import Frame
+    from robot.workspace import PandaReach, PushGuard, Workspace
+
+    table = TableGeometry()
+    frame = Frame(
+        np.zeros((480, 640, 3), np.uint8),
+        CameraIntrinsics.from_fovy(640, 480, 55.0),
+        look_down_pose((0.5, 0.0, 0.75)),
+        0.0,
+    )
+    return frame, table, PushGuard(Workspace(), table, PandaReach(), 0.05)
+
+
+def pixel_of(frame, table, x, y):
+    from robot.geometry import project_points
+
+    (uv,) = project_points(frame.intrinsics, frame.base_T_cam, np.array([[x, y, table.cloth_top_z]]))
+    return float(uv[0]), float(uv[1])
+
+
+def test_the_reach_map_allows_the_middle_and_not_beyond_the_workspace_box():
+    from app.reach import reach_mask, reach_outline
+
+    frame, table, guard = look_down_guard()
+    mask = reach_mask(frame, table, guard.check)
+    inside, near_base = pixel_of(frame, table, 0.5, 0.0), pixel_of(frame, table, 0.2, 0.0)
+    assert mask[int(inside[1]), int(inside[0])]
+    assert not mask[int(near_base[1]), int(near_base[0])]  # x 0.2 m: in front of the box's 0.25 m wall
+    assert 0.1 < mask.mean() < 0.9 and len(reach_outline(mask)) >= 1
+
+
+def test_a_refused_plan_says_in_image_terms_which_end_is_out_of_reach():
+    from app.actions import PixelAction
+    from app.reach import OUT_OF_REACH_END, OUT_OF_REACH_START, check_plan
+
+    frame, table, guard = look_down_guard()
+    middle = pixel_of(frame, table, 0.5, 0.0)
+    outward = PixelAction(middle, pixel_of(frame, table, 0.5, 0.34), "human")
+    assert check_plan(outward, frame, table, guard.check, 0.5).allowed  # ends just inside: runs as clicked
+    too_far = PixelAction(middle, pixel_of(frame, table, 0.5, 0.9), "human")  # 0.9 m: never in reach
+    refused = check_plan(too_far, frame, table, guard.check, 0.5)
+    assert not refused.allowed and refused.reason == OUT_OF_REACH_END
+    outside = PixelAction(pixel_of(frame, table, 0.2, 0.0), middle, "human")
+    assert check_plan(outside, frame, table, guard.check, 0.5).reason == OUT_OF_REACH_START
+    longer = PixelAction(middle, pixel_of(frame, table, 0.5, 0.5), "human")  # 0.35 of 0.5 m allowed
+    shortened = check_plan(longer, frame, table, guard.check, 0.5)
+    assert shortened.allowed and shortened.shortened
+    assert middle[1] > shortened.end[1] > longer.end[1] or middle[1] < shortened.end[1] < longer.end[1]
+
+
+def test_a_refused_plan_is_drawn_red_and_its_reason_replaces_the_execute_hint():
+    from app.actions import PixelAction
+    from app.console.picture import draw_plan
+    from app.reach import OUT_OF_REACH_END, PlanCheck
+    from perception.overlay import HUMAN_ORANGE, REFUSED_RED
+
+    plan = PixelAction((100.0, 100.0), (300.0, 100.0), "human")
+    refused, planned = np.zeros((240, 400, 3), np.uint8), np.zeros((240, 400, 3), np.uint8)
+    draw_plan(refused, plan, PlanCheck(False, OUT_OF_REACH_END, label="end out of reach"))
+    draw_plan(planned, plan, None)
+    has = lambda image, colour: bool(np.all(image == colour, axis=2).any())  # noqa: E731
+    assert has(refused, REFUSED_RED) and not has(refused, HUMAN_ORANGE)
+    assert has(planned, HUMAN_ORANGE) and not has(planned, REFUSED_RED)
+    text = strip(facts(stage="refused", refusal=OUT_OF_REACH_END))
+    assert OUT_OF_REACH_END in text and "Execute" not in text.split("  \n")[-1]

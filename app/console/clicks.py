@@ -16,6 +16,7 @@ import viser
 from ..actions import ActionError, PixelAction
 from ..engine import EngineBusy, TrialEngine
 from ..policies import HUMAN
+from ..reach import check_plan
 from .control import BadMessage, ControlLock, Notify
 from .trial_ops import ConsoleState
 from .view import ImageLayout
@@ -88,6 +89,20 @@ class HumanClicks:
                     state.pending, pixel, engine.config.stretch_px, frame_index=observation.frame.index
                 )
                 state.second, state.pending = pixel, None
+                rig = self.engine.rig
+                # checked now, so a push the guard refuses turns red before anyone presses Execute
+                # (while the e-stop is engaged the guard refuses everything: that says nothing)
+                state.plan_check = (
+                    None
+                    if rig.robot.estopped()
+                    else check_plan(
+                        state.planned,
+                        observation.frame,
+                        rig.table,
+                        rig.robot.check_push,
+                        engine.config.min_push_fraction,
+                    )
+                )
 
     def cancel(self, event: Any) -> None:
         with self.lock:

@@ -11,9 +11,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numpy as np
+
 from ..actions import PixelAction
 from ..engine import EngineSnapshot
 from ..policies import HUMAN
+from ..reach import PlanCheck
 from .control import BadMessage
 
 Handler = Callable[[Any], None]
@@ -94,6 +97,8 @@ class ConsoleSnapshot:
     controller_name: str | None = None  # "participant B" where the controller gave one
     blind: bool = False  # a blind human arm: no mWORD layer on any page
     study: str | None = None  # the study trial being walked, as one line
+    plan_check: PlanCheck | None = None  # what the guard makes of the human's plan
+    reach: tuple[np.ndarray, ...] = ()  # where the finger may press, outlined on the image
 
     @property
     def plan(self) -> PixelAction | None:

@@ -15,6 +15,7 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
 import viser
 
 from perception.mword import DEFAULT_STRETCH_M
@@ -24,6 +25,7 @@ from robot.protocols import DeviceUnavailable
 from ..actions import ActionError
 from ..engine import EngineBusy, Ticket, TrialEngine
 from ..policies import HUMAN, available_policies
+from ..reach import reach_mask, reach_outline
 from . import status
 from .clicks import HumanClicks
 from .commands import ConsoleSnapshot, Handler
@@ -74,10 +76,13 @@ class Console:
         intrinsics = self.live.intrinsics
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
+        self._toasts: dict[int, list[tuple[Any, bool]]] = {}  # per page: (toast, is an alarm)
+        self._toast_lock = threading.Lock()
         self.participant_client: int | None = None  # the page that typed the participant's label
         self.study = study
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
+        self._reach: tuple[object, tuple[np.ndarray, ...]] = (None, ())  # (camera pose, outline)
         self.clicks = HumanClicks(
             self.state, self.lock, engine, self.control, self.layout, self.notify, self.refresh
         )
@@ -109,13 +114,29 @@ class Console:
         color: Colour = "blue",
         sticky: bool = False,
     ) -> None:
-        """To the page that caused it (its status line too); a sticky one stays until it is closed."""
+        """To the page that caused it (its status line too); a sticky one stays until it is closed,
+        or until that page's next action (a red alarm: until the e-stop is released)."""
         if client is None:
             return
-        client.add_notification(
+        toast = client.add_notification(
             title, body, auto_close_seconds=None if sticky else 6.0, with_close_button=True, color=color
         )
+        with self._toast_lock:
+            self._toasts.setdefault(client.client_id, []).append((toast, sticky and color == "red"))
         self.messages[client.client_id] = f"{title}: {body}"
+
+    def forget(self, client_id: int, alarms: bool = False) -> None:
+        """Clear a page's toasts and status message: its next action makes them old news. An alarm
+        (e-stop, fault) stays until `alarms` (the e-stop released)."""
+        with self._toast_lock:
+            toasts = self._toasts.pop(client_id, [])
+            kept: list[tuple[Any, bool]] = [(toast, alarm) for toast, alarm in toasts if alarm and not alarms]
+            if kept:
+                self._toasts[client_id] = kept
+        for toast, alarm in toasts:
+            if (alarms or not alarm) and not toast._impl.removed:
+                toast.remove()
+        self.messages.pop(client_id, None)
 
     def broadcast(self, title: str, body: str, color: Colour = "blue") -> None:
         """To every page: events every operator must know; an alarm (red: e-stop, fault) stays on
@@ -144,7 +165,15 @@ class Console:
             )
 
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
-        return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+        """`handler` behind the control check; the page's old toasts and message go first."""
+        checked = guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+
+        def callback(event: Any) -> None:
+            if event.client_id is not None:
+                self.forget(event.client_id)
+            checked(event)
+
+        return callback
 
     def who(self, client_id: int | None) -> str:
         """How messages name a page: its participant where the controller gave one."""
@@ -182,7 +211,21 @@ class Console:
                 else self.who(controller),
                 blind=blind(engine.trial, state.settings),
                 study=None if self.study is None else self.study.status(),
+                plan_check=state.plan_check,
+                reach=self._reach_outline(engine.last),
             )
+
+    def _reach_outline(self, observation: Any) -> tuple[np.ndarray, ...]:
+        """Where the finger may press, outlined on the image: worked out once per camera pose
+        (0.3 s of offline IK), from the robot's own guard."""
+        if observation is None:
+            return ()
+        frame = observation.frame
+        key = (repr(frame.intrinsics), np.asarray(frame.base_T_cam).tobytes())
+        if self._reach[0] != key and not self.ops.estopped:  # engaged, the guard refuses every push
+            mask = reach_mask(frame, self.rig.table, self.rig.robot.check_push)
+            self._reach = (key, reach_outline(mask))
+        return self._reach[1]
 
     # --- control ----------------------------------------------------------------------------
     def _stop_work(self, why: str) -> None:
@@ -212,6 +255,8 @@ class Console:
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.pages.drop(client.client_id)
+        with self._toast_lock:
+            self._toasts.pop(client.client_id, None)
         self.messages.pop(client.client_id, None)
         if self.control.holds(client.client_id):
             self.control.lose(client.client_id, "the page disconnected or stopped answering")
@@ -229,6 +274,8 @@ class Console:
 
     def release_estop(self, event: Any) -> None:
         self.rig.robot.reset_stop()
+        for client_id in list(self.server.get_clients()):
+            self.forget(client_id, alarms=True)  # the red e-stop toasts end with the e-stop
         self.broadcast("E-stop released", f"{self.who(event.client_id)} released the e-stop", "green")
 
     def take_control(self, event: Any) -> None:
@@ -308,6 +355,7 @@ class Console:
         self.notify(client, "Bad input", str(error), "red")  # the status line follows at the next refresh
 
     def click(self, event: Any) -> None:
+        self.forget(event.client_id)
         self.clicks.on_click(event)
 
     def cancel_clicks(self, event: Any) -> None:

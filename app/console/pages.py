@@ -54,6 +54,8 @@ def stage_of(snap: ConsoleSnapshot) -> str:
         return "stopped"
     if snap.actor != HUMAN:
         return "policy"
+    if snap.planned and snap.plan_check is not None and not snap.plan_check.allowed:
+        return "refused"
     return "ready" if snap.planned else "second" if snap.pending else "first"
 
 
@@ -193,6 +195,9 @@ class Pages:
             controller_name=snap.controller_name,
             study=snap.study,
             blind=snap.blind,
+            refusal=snap.plan_check.reason
+            if snap.plan_check is not None and not snap.plan_check.allowed and snap.actor == HUMAN
+            else None,
         )
         # viser renders markdown's raw HTML unsanitised: messages (which may quote client input) are escaped
         text = status.strip(facts) + (
@@ -211,6 +216,7 @@ class Pages:
             can_execute=busy is None
             and not snap.estopped
             and snap.plan is not None
+            and (snap.plan_check is None or snap.plan_check.allowed or snap.actor != HUMAN)
             and trial is not None
             and trial.stop is None,
             can_finish=busy is None and trial is not None and trial.stop is None,
@@ -239,7 +245,16 @@ class Pages:
     def marks(snap: ConsoleSnapshot) -> Marks:
         observation = None if snap.engine.busy else snap.engine.last
         proposal = snap.proposal if snap.actor != HUMAN else None
-        return Marks(observation, snap.actor, snap.pending, snap.second, snap.planned, proposal)
+        return Marks(
+            observation,
+            snap.actor,
+            snap.pending,
+            snap.second,
+            snap.planned,
+            proposal,
+            snap.plan_check,
+            snap.reach,
+        )
 
     def send_frame(self, image: np.ndarray) -> int:
         """Compose and send the frame to every page whose picture changed; returns pages sent. In a
@@ -257,9 +272,12 @@ class Pages:
             marks.second,
             marks.planned,
             marks.proposal,
+            marks.plan_check,
+            id(marks.reach),
         )
         for page in pages:
             flags = {name: bool(box.value) and not snap.blind for name, box in page.panel.layers.items()}
+            flags["reach"] = bool(page.panel.reach.value)  # the robot's limits: shown in a blind arm too
             key = (*drawn, tuple(flags.items()))
             if page.last_image is image and page.last_marks == key:
                 continue

@@ -169,6 +169,9 @@ class ClientPanel:
         self.pair_folder = gui.add_folder("Side by side", expand_by_default=False)
         with gui.add_folder("Overlay (this page only)", expand_by_default=False):
             self.layers = {name: gui.add_checkbox(label, True) for name, label in LAYERS}
+            self.reach = gui.add_checkbox(
+                "Arm's reach (dashed outline)", True, hint="Where the finger may press: the robot's limits"
+            )
             gui.add_html("".join(_html_swatch(label, colour) for label, colour in LEGEND))
             gui.add_image(colour_bar()[..., ::-1], label=None, format="png")
             gui.add_markdown(

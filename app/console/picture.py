@@ -16,9 +16,10 @@ import cv2
 import numpy as np
 
 from perception import OverlayLayers, draw_overlay
-from perception.overlay import BLACK, HUMAN_ORANGE, WHITE, draw_action
+from perception.overlay import BLACK, HUMAN_ORANGE, WHITE, draw_action, draw_label, draw_reach, draw_refused
 
 from ..actions import PixelAction
+from ..reach import PlanCheck
 
 FIRST_CLICK_RADIUS = 16
 
@@ -33,6 +34,8 @@ class Marks:
     second: tuple[float, float] | None  # where the direction click landed
     planned: PixelAction | None
     proposal: PixelAction | None
+    plan_check: PlanCheck | None = None  # what the guard makes of `planned`
+    reach: tuple[np.ndarray, ...] = ()  # the outline of where the finger may press
 
 
 def draw_first_click(image: np.ndarray, point: tuple[float, float]) -> None:
@@ -47,6 +50,18 @@ def draw_second_click(image: np.ndarray, point: tuple[float, float]) -> None:
     centre = (int(round(point[0])), int(round(point[1])))
     cv2.drawMarker(image, centre, BLACK, cv2.MARKER_TILTED_CROSS, 20, 5, cv2.LINE_AA)
     cv2.drawMarker(image, centre, HUMAN_ORANGE, cv2.MARKER_TILTED_CROSS, 18, 2, cv2.LINE_AA)
+
+
+def draw_plan(image: np.ndarray, plan: PixelAction, check: PlanCheck | None) -> None:
+    """The human's plan as the robot would take it: refused in red with why, shortened to where
+    the push really ends, else as clicked."""
+    if check is not None and not check.allowed:
+        draw_refused(image, plan.start, plan.end, check.label or "refused")
+        return
+    end = check.end if check is not None and check.end is not None else plan.end
+    draw_action(image, plan.start, end, "human")
+    if check is not None and check.shortened:
+        draw_label(image, check.label or "", (end[0] + 10, end[1] + 24), HUMAN_ORANGE)
 
 
 class Picture:
@@ -80,8 +95,10 @@ class Picture:
             cv2.copyTo(drawn, mask, out)
         if flags["action"] and analysed and marks.proposal is not None:
             draw_action(out, marks.proposal.start, marks.proposal.end, marks.actor)
+        if flags.get("reach"):
+            draw_reach(out, marks.reach)
         if marks.planned is not None:
-            draw_action(out, marks.planned.start, marks.planned.end, "human")
+            draw_plan(out, marks.planned, marks.plan_check)
             if marks.second is not None:
                 draw_second_click(out, marks.second)
         if marks.pending is not None:

@@ -16,6 +16,8 @@ HINTS = {
     "second": "**2.** Click the direction to push (the length is the stretch distance). Esc cancels.",
     "ready": "**3.** Press **Execute** (Enter) to push — or click again to re-plan. Esc cancels. "
     "**Done** ends the trial when the cloth is as flat as you can get it.",
+    "refused": "**The red plan cannot run:** {refusal}. Click a new operation point to plan "
+    "again; Esc cancels.",
     "policy": "Press **Execute** (Enter) for {actor}'s proposal (red arrow), or turn on **Auto-run**.",
     "busy": "Wait: {busy}.",
     "stopped": "The trial has stopped. **Start trial** begins a new one.",
@@ -43,6 +45,7 @@ class StatusFacts:
     controller_name: str | None = None  # "participant B" where the controller gave one
     study: str | None = None  # "trial 3 of 8 · participant B · easy seed 0 · arm human"
     blind: bool = False  # a blind human arm: mWORD's layers are off on every page
+    refusal: str | None = None  # why the robot would refuse the human's plan, in image terms
 
 
 BANNER = (
@@ -123,4 +126,5 @@ def hint(facts: StatusFacts) -> str:
         if facts.controller != facts.viewer
         else facts.stage
     )
-    return "_" + HINTS[stage].format(actor=facts.actor, busy=facts.busy or "") + "_"
+    text = HINTS[stage].format(actor=facts.actor, busy=facts.busy or "", refusal=facts.refusal or "")
+    return "_" + text + "_"

@@ -19,6 +19,7 @@ from ..actions import ActionError, PixelAction
 from ..engine import StopRule, Ticket, TrialConfig, TrialEngine, TrialSnapshot
 from ..pairing import TrialPair
 from ..policies import HUMAN, Policy, PolicyContext, make_policy
+from ..reach import PlanCheck
 from ..records import StopCode, TrialLabels
 from ..session import StepRecord
 from ..study import ASSISTED
@@ -48,6 +49,7 @@ class ConsoleState:
     pending: tuple[float, float] | None = None
     second: tuple[float, float] | None = None
     planned: PixelAction | None = None
+    plan_check: PlanCheck | None = None  # what the guard makes of `planned` (refused: why)
     proposal: PixelAction | None = None
     auto_run: bool = False
     moving_since: float | None = None
@@ -56,7 +58,7 @@ class ConsoleState:
     pair: TrialPair | None = None
 
     def clear_clicks(self) -> None:
-        self.pending, self.second, self.planned = None, None, None
+        self.pending, self.second, self.planned, self.plan_check = None, None, None, None
 
 
 class TrialOps:
