@@ -10,6 +10,7 @@ from __future__ import annotations
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from .actions import ActionError
 from .engine import Ticket, TrialConfig, TrialEngine
@@ -37,11 +38,12 @@ class TrialPair:
     actors: tuple[str, str]
     arms: list[ArmResult] = field(default_factory=list)
     running: int | None = None
+    running_folder: Path | None = None  # the running arm's session: no other trial is taken for it
     pair_id: str = field(default_factory=lambda: secrets.token_hex(4))  # in both sessions' headers
 
     def _collect(self) -> None:
         trial = self.engine.trial
-        if self.running is None or trial is None:
+        if self.running is None or trial is None or trial.folder != self.running_folder:
             return
         self.arms.append(
             ArmResult(
@@ -53,6 +55,21 @@ class TrialPair:
             )
         )
         self.running = None
+
+    def collect_stopped(self) -> bool:
+        """Take the running arm into the table as soon as its trial has stopped (at its stop rule,
+        Done, an e-stop), not only when the next arm is asked for; True if it was taken now."""
+        trial = self.engine.trial
+        if self.running is None or trial is None or trial.stop is None:
+            return False
+        before = len(self.arms)
+        self._collect()
+        return len(self.arms) > before
+
+    @property
+    def next_actor(self) -> str | None:
+        """Who acts in the arm still to run (None once both are done)."""
+        return None if self.done else self.actors[len(self.arms)]
 
     def next_arm(
         self,
@@ -77,6 +94,7 @@ class TrialPair:
             ticket=ticket,
         )
         self.running = index
+        self.running_folder = self.engine.trial.folder if self.engine.trial is not None else None
         return self.actors[index]
 
     @property

@@ -70,6 +70,8 @@ def take_control(page, console, client):
 def start_trial(page, console):
     trial = console.engine.trial
     page.get_by_role("button", name=START).click()
+    if trial is not None and trial.stop is None:  # ending a running trial is confirmed first
+        page.get_by_role("button", name="End it and start a new trial").click()
     wait_for(
         lambda: (
             console.engine.trial is not trial and console.engine.trial is not None and not console.engine.busy

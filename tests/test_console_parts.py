@@ -71,6 +71,14 @@ def test_the_banner_and_strip_name_the_participant_instead_of_the_client():
     assert "Blind arm" in strip(facts(blind=True))
 
 
+def test_after_a_pair_arm_the_hint_names_the_pair_button_and_the_next_arm():
+    stopped = Stop(StopCode.STEP_LIMIT, "")
+    after_one = strip(facts(stage="pair_next", pair_next="arm 2, mword", stop=stopped))
+    assert "Start pair / next arm" in after_one and "arm 2, mword" in after_one
+    assert "Start trial** begins" not in after_one
+    assert "both arms" in strip(facts(stage="pair_done", stop=stopped))
+
+
 def test_the_banner_says_who_has_control_and_the_estop_comes_first():
     assert "You have control" in banner(facts())
     assert "Observing — client 1 has control" in banner(facts(viewer=2))
@@ -225,8 +233,15 @@ def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
         pair = TrialPair(engine, "easy", 0, ("human", "mword"))
         pair.next_arm()
         first = engine.trial.folder
+        assert not pair.collect_stopped()  # arm 1 is still running: it stays out of the table
+        engine.stop_trial(StopCode.STEP_LIMIT, "at its stop rule")
+        assert pair.collect_stopped() and [a.actor for a in pair.arms] == ["human"]
+        assert pair.next_actor == "mword" and not pair.collect_stopped()  # taken once
         pair.next_arm()
         second = engine.trial.folder
+        engine.stop_trial(StopCode.FLAT, "at its stop rule")
+        assert pair.collect_stopped() and pair.done and pair.next_actor is None  # no press needed
+        assert "| 2 | mword |" in pair.table_markdown()
         engine.close()
     headers = [load_session(folder).header for folder in (first, second)]
     assert headers[0].pair_id == headers[1].pair_id == pair.pair_id

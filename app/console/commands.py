@@ -98,6 +98,8 @@ class ConsoleSnapshot:
     blind: bool = False  # a blind human arm: no mWORD layer on any page
     study: str | None = None  # the study trial being walked, as one line
     plan_check: PlanCheck | None = None  # what the guard makes of the human's plan
+    pair_next: str | None = None  # "arm 2, mword": the pair's arm still to start, once one is done
+    pair_done: bool = False  # both arms of the pair shown are in
     reach: tuple[np.ndarray, ...] = ()  # where the finger may press, outlined on the image
 
     @property

@@ -32,6 +32,7 @@ from .commands import ConsoleSnapshot, Handler
 from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
+from .panel import TRIAL_FIXED
 from .settings import TrialSettings
 from .study_walk import StudyWalk
 from .trial_ops import ConsoleState, TrialOps, blind
@@ -164,6 +165,19 @@ class Console:
                 "Study", f"{self.study.line(finished)}: done and marked in the plan's folder", "green"
             )
 
+    def _pair_progress(self) -> None:
+        """A pair arm whose trial has stopped goes into the pair's table and plot at once."""
+        with self.lock:
+            pair = self.state.pair
+            taken = pair is not None and not self.engine.busy and pair.collect_stopped()
+        if taken and pair is not None:
+            after = (
+                f"press Start pair / next arm for arm {len(pair.arms) + 1}"
+                if not pair.done
+                else "both arms are in the table"
+            )
+            self.broadcast("Pair", f"arm {len(pair.arms)} ({pair.arms[-1].actor}) is done: {after}", "green")
+
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
         """`handler` behind the control check; the page's old toasts and message go first."""
         checked = guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
@@ -212,6 +226,10 @@ class Console:
                 blind=blind(engine.trial, state.settings),
                 study=None if self.study is None else self.study.status(),
                 plan_check=state.plan_check,
+                pair_next=None
+                if pair is None or pair.next_actor is None or pair.running is not None
+                else f"arm {len(pair.arms) + 1}, {pair.next_actor}",
+                pair_done=pair is not None and pair.done,
                 reach=self._reach_outline(engine.last),
             )
 
@@ -231,7 +249,7 @@ class Console:
     def _stop_work(self, why: str) -> None:
         with self.lock:
             was_running = self.state.auto_run
-            self.state.auto_run = False
+            self.state.auto_run, self.state.interrupted = False, why
             self.state.clear_clicks()
         dropped = self.worker.drop()
         if was_running or dropped:
@@ -364,6 +382,9 @@ class Console:
     def edit_setting(self, name: str, event: Any) -> None:
         if self.engine.busy:
             raise BadMessage(f"{name} cannot change while {self.engine.gate.what}")
+        trial = self.engine.trial
+        if name in TRIAL_FIXED and trial is not None and trial.stop is None:
+            raise ActionError(f"{name} is fixed for the running trial: it applies at the next Start")
         with self.lock:
             self.state.settings.set(name, event.target.value, self.actors)
             if name == "actor":
@@ -438,6 +459,7 @@ class Console:
             self._ticked = now
             self.watch_robot()
             self._study_progress()
+            self._pair_progress()
             self.refresh()
 
     def stop(self) -> None:

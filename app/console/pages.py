@@ -27,6 +27,10 @@ from .view import ImageLayout, fit, keep_flat
 
 log = logging.getLogger("mword.console")
 
+PAIR_INTRO = (
+    "_Two arms on the same task and seed, each from the same initial "
+    "state. An arm ends at the stop rule or when you press the button._"
+)
 STEPS_HEADER = "| step | actor | rC | note |\n|---|---|---|---|"
 PAIR_ORDERS = tuple(f"{HUMAN} → {p}" for p in available_policies()) + tuple(
     f"{p} → {HUMAN}" for p in available_policies()
@@ -40,6 +44,7 @@ class Page:
     image: viser.ImageHandle
     pair_order: Any
     pair_table: Any
+    pair_button: Any
     last_image: np.ndarray | None = None  # the frame last sent, and what was drawn on it
     last_marks: tuple = ()
     saved_layers: dict[str, bool] | None = None  # the page's own layer choice, kept over a blind arm
@@ -51,7 +56,7 @@ def stage_of(snap: ConsoleSnapshot) -> str:
     if trial is None:
         return "start"
     if trial.stop is not None:
-        return "stopped"
+        return "pair_next" if snap.pair_next else "pair_done" if snap.pair_done else "stopped"
     if snap.actor != HUMAN:
         return "policy"
     if snap.planned and snap.plan_check is not None and not snap.plan_check.allowed:
@@ -86,11 +91,8 @@ class Pages:
         with panel.pair_folder:
             order = client.gui.add_dropdown("Order", PAIR_ORDERS, initial_value=f"{HUMAN} → mword")
             button = client.gui.add_button("Start pair / next arm", color="blue")
-            table = client.gui.add_markdown(
-                "_Two arms on the same task and seed, each from the same initial "
-                "state. An arm ends at the stop rule or when you press the button._"
-            )
-        page = Page(client, panel, image, order, table)
+            table = client.gui.add_markdown(PAIR_INTRO)
+        page = Page(client, panel, image, order, table, button)
         if self.participants:
             with panel.study_folder:
                 who = client.gui.add_dropdown("Study participant", self.participants)
@@ -104,7 +106,7 @@ class Pages:
         panel.request.on_click(guard(do.request_control, needs_control=False))
         panel.estop_key.on_trigger(guard(do.estop, needs_control=False))
         panel.release.on_click(guard(do.release_control))
-        panel.start.on_click(guard(do.start_trial))
+        panel.start.on_click(guard(self._confirmed(client, do.start_trial, "start a new trial")))
         panel.execute.on_click(guard(do.execute))
         panel.done.on_click(guard(do.done))
         panel.enter.on_trigger(guard(do.execute))
@@ -112,7 +114,13 @@ class Pages:
         panel.escape.on_trigger(guard(do.cancel_clicks))
         panel.capture.on_click(guard(do.capture))
         panel.auto.on_update(guard(do.set_auto, revert=lambda e: panel.revert_auto(self.snapshot().auto_run)))
-        button.on_click(guard(lambda e: do.pair_next(e, str(order.value))))
+        button.on_click(
+            guard(
+                self._confirmed(
+                    client, lambda e: do.pair_next(e, str(order.value)), "start the next pair arm"
+                )
+            )
+        )
         for name in SETTINGS:
             panel.inputs[name].on_update(guard(*self._setting_handlers(panel, name)))
         check_before_cast(
@@ -140,6 +148,32 @@ class Pages:
             panel.revert(name, self.snapshot().settings[name])
 
         return edit, True, revert
+
+    def _confirmed(self, client: viser.ClientHandle, handler: Handler, what: str) -> Handler:
+        """`handler` at once when no trial is running; else only after the person confirms, in a
+        dialog on their page, that the running trial ends (a misclick must not end a trial)."""
+
+        def ask(event: Any) -> None:
+            trial = self.snapshot().engine.trial
+            if trial is None or trial.stop is not None:
+                handler(event)
+                return
+            with client.gui.add_modal("End the running trial?") as modal:
+                client.gui.add_markdown(
+                    f"The trial running now ({trial.policy}, step {trial.steps}) ends (recorded as "
+                    f"ended by a new trial) if you {what}."
+                )
+                yes = client.gui.add_button(f"End it and {what}", color="red")
+                no = client.gui.add_button("Keep the running trial", color="gray")
+
+            def go(confirmed: Any) -> None:
+                modal.close()
+                handler(confirmed)
+
+            yes.on_click(self.commands.guard(go))
+            no.on_click(lambda _: modal.close())
+
+        return ask
 
     @staticmethod
     def _layer_off(event: Any) -> None:
@@ -195,6 +229,7 @@ class Pages:
             controller_name=snap.controller_name,
             study=snap.study,
             blind=snap.blind,
+            pair_next=snap.pair_next,
             refusal=snap.plan_check.reason
             if snap.plan_check is not None and not snap.plan_check.allowed and snap.actor == HUMAN
             else None,
@@ -221,6 +256,7 @@ class Pages:
             and trial.stop is None,
             can_finish=busy is None and trial is not None and trial.stop is None,
             blind=snap.blind,
+            trial_running=trial is not None and trial.stop is None,
         )
 
     def refresh(self) -> None:
@@ -232,14 +268,19 @@ class Pages:
                 pages = list(self.pages.values())
             trial = snap.engine.trial
             current = list(trial.relative) if trial else []
-            max_steps, target = snap.settings["max_steps"], snap.settings["target_rc"]
+            rule = snap.engine.config.stop  # the running trial's own, not the panel's next one
+            max_steps, target = rule.max_steps, rule.target_relative_coverage
             data = ClientPanel.series_data(current, max_steps, target, snap.pair_arms)
             for page in pages:
                 self._keep_blind(page, snap.blind)
                 page.panel.show(self._view(page, snap))
                 page.panel.plot_data(data)
-                if snap.pair_table is not None:
-                    page.panel.update(page.pair_table, "content", snap.pair_table)
+                page.panel.update(page.pair_table, "content", snap.pair_table or PAIR_INTRO)
+                observer = snap.controller != page.client.client_id
+                for handle in (page.pair_order, page.pair_button):
+                    page.panel.update(
+                        handle, "disabled", observer or snap.engine.busy is not None or snap.estopped
+                    )
 
     @staticmethod
     def marks(snap: ConsoleSnapshot) -> Marks:

@@ -30,6 +30,9 @@ SETTINGS = (
     "cloth",
     "replicate",
 )
+# Read once at Start, so a trial keeps one stop rule and one stretch: locked while it runs.
+TRIAL_FIXED = ("stretch_cm", "max_steps", "target_rc")
+NEXT_START = "The stop rule: fixed while a trial runs (applies at the next Start)"
 LAYERS = (
     ("heatmap", "Heatmap"),
     ("arrows", "Per-block arrows"),
@@ -60,6 +63,7 @@ class PanelView:
     can_execute: bool
     can_finish: bool = False  # a trial is running and nothing moves: Done may end it
     blind: bool = False  # a blind human arm: the overlay boxes are off and locked
+    trial_running: bool = False  # the trial's own settings (its stop rule, its stretch) are locked
 
 
 def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
@@ -137,10 +141,15 @@ class ClientPanel:
                     min=0.5,
                     max=50.0,
                     step=0.5,
-                    hint="Fixed push distance on the cloth, shared by the human and every policy",
+                    hint="Fixed push distance on the cloth, shared by the human and every policy; "
+                    "fixed while a trial runs (applies at the next Start)",
                 ),
-                "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
-                "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
+                "max_steps": gui.add_number(
+                    "Max steps", settings.max_steps, min=1, max=10_000, step=1, hint=NEXT_START
+                ),
+                "target_rc": gui.add_number(
+                    "Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005, hint=NEXT_START
+                ),
                 "assisted": gui.add_checkbox(
                     "Human sees mWORD (assisted)",
                     settings.assisted,
@@ -212,7 +221,8 @@ class ClientPanel:
         observer = not view.controlling
         for name, handle in self.inputs.items():
             self.revert(name, view.settings[name])
-            self.update(handle, "disabled", observer or view.busy)
+            locked = view.trial_running and name in TRIAL_FIXED
+            self.update(handle, "disabled", observer or view.busy or locked)
         self.update(self.auto, "disabled", observer or view.estop)
         self.revert_auto(view.auto_run)
         self.update(self.start, "disabled", observer or view.busy or view.estop)

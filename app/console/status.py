@@ -21,6 +21,10 @@ HINTS = {
     "policy": "Press **Execute** (Enter) for {actor}'s proposal (red arrow), or turn on **Auto-run**.",
     "busy": "Wait: {busy}.",
     "stopped": "The trial has stopped. **Start trial** begins a new one.",
+    "pair_next": "This arm is done. Press **Start pair / next arm** (in *Side by side*) to start "
+    "{pair_next} on the same initial state.",
+    "pair_done": "The pair is finished: both arms are in the *Side by side* table and the plot. "
+    "**Start trial** or **Start pair / next arm** begins anew.",
     "estop": "E-STOP engaged. **Release e-stop** when it is safe.",
     "observing": "Observing: the page with control acts; you see its clicks and the robot live.",
 }
@@ -45,6 +49,7 @@ class StatusFacts:
     controller_name: str | None = None  # "participant B" where the controller gave one
     study: str | None = None  # "trial 3 of 8 · participant B · easy seed 0 · arm human"
     blind: bool = False  # a blind human arm: mWORD's layers are off on every page
+    pair_next: str | None = None  # "arm 2, mword": the pair's arm still to start
     refusal: str | None = None  # why the robot would refuse the human's plan, in image terms
 
 
@@ -126,5 +131,7 @@ def hint(facts: StatusFacts) -> str:
         if facts.controller != facts.viewer
         else facts.stage
     )
-    text = HINTS[stage].format(actor=facts.actor, busy=facts.busy or "", refusal=facts.refusal or "")
+    text = HINTS[stage].format(
+        actor=facts.actor, busy=facts.busy or "", refusal=facts.refusal or "", pair_next=facts.pair_next or ""
+    )
     return "_" + text + "_"

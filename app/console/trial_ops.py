@@ -56,6 +56,7 @@ class ConsoleState:
     shown_at: float | None = None  # when the current frame of the trial reached the console
     rows: list[str] = field(default_factory=list)  # the steps table, one markdown row per step
     pair: TrialPair | None = None
+    interrupted: str | None = None  # why work was last stopped ("client 2 lost control: ...")
 
     def clear_clicks(self) -> None:
         self.pending, self.second, self.planned, self.plan_check = None, None, None, None
@@ -131,6 +132,8 @@ class TrialOps:
                 "give the cloth's label (and the replicate) before starting a trial on the robot"
             )
         self.new_trial()
+        with self.lock:
+            self.state.pair = None  # a trial of its own: the pair's table and curves leave the pages
         self.engine.start_trial(
             s.actor,
             s.task,
@@ -227,14 +230,20 @@ class TrialOps:
             self.changed()
 
         with self.lock:
-            self.state.moving_since = time.monotonic()
+            self.state.moving_since, self.state.interrupted = time.monotonic(), None
         try:
             stop = self.engine.run_policy(policy, keep_going, on_step, ticket)
         finally:
             with self.lock:
                 self.state.auto_run, self.state.moving_since = False, None
         self.update_proposal()
-        self.report(f"auto-run ended: {stop}" if stop is not None else "auto-run ended before the stop rule")
+        if stop is not None:
+            self.report(f"auto-run ended: {stop}")
+            return
+        why = self.state.interrupted or (
+            "the e-stop" if self.estopped else "control changed hands" if not self.holds(owner) else None
+        )
+        self.report(f"auto-run ended before the stop rule: {why or 'Auto-run was switched off'}")
 
     def after_step(self, record: StepRecord | None) -> None:
         if record is not None:
