@@ -115,6 +115,7 @@ class TrialState:
     coverages: list[float] = field(default_factory=list)
     actors: list[str] = field(default_factory=list)
     stop: Stop | None = None
+    heights: list[float | None] = field(default_factory=list)  # wrinkle height (mm RMS) per step
 
     @property
     def steps(self) -> int:
@@ -135,6 +136,7 @@ class TrialSnapshot:
     actors: tuple[str, ...]
     stop: Stop | None
     labels: TrialLabels = TrialLabels()
+    heights: tuple[float | None, ...] = ()  # wrinkle height (mm RMS) per step; None: no depth
 
     @property
     def steps(self) -> int:
@@ -277,6 +279,7 @@ class TrialEngine:
                     tuple(trial.actors),
                     trial.stop,
                     trial.labels,
+                    tuple(trial.heights),
                 )
             return EngineSnapshot(view, self.config, self.reference_coverage, self.gate.what, self.last)
 
@@ -439,6 +442,7 @@ class TrialEngine:
             raise
         with self._state_lock:
             trial.coverages.append(coverage)
+            trial.heights.append(record.height_rms_mm)
             new_actor = action is not None and action.source not in trial.actors
             if action is not None and new_actor:
                 trial.actors.append(action.source)

@@ -24,6 +24,7 @@ class ArmResult:
     coverages: list[float]
     relative: list[float]
     stop: Stop | None
+    heights: list[float | None] = field(default_factory=list)  # wrinkle height (mm RMS) per step
 
     @property
     def steps(self) -> int:
@@ -52,6 +53,7 @@ class TrialPair:
                 coverages=list(trial.coverages),
                 relative=[self.engine.relative(c) or 0.0 for c in trial.coverages],
                 stop=trial.stop,
+                heights=list(trial.heights),
             )
         )
         self.running = None

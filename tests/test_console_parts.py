@@ -445,3 +445,27 @@ def test_a_refused_plan_is_drawn_red_and_its_reason_replaces_the_execute_hint():
     assert has(planned, HUMAN_ORANGE) and not has(planned, REFUSED_RED)
     text = strip(facts(stage="refused", refusal=OUT_OF_REACH_END))
     assert OUT_OF_REACH_END in text and "Execute" not in text.split("  \n")[-1]
+
+
+def test_the_plot_fits_its_data_and_colours_each_actor_as_the_image_does():
+    from app.console import plots
+    from perception.overlay import HUMAN_ORANGE, MWORD_RED
+
+    def rgb(bgr):
+        return "#{:02x}{:02x}{:02x}".format(*bgr[::-1])
+
+    curves = plots.trial_curves("mword", (0.82, 0.9, 0.97), [("human", (0.84, 0.88))])
+    shown = plots.content(curves, 8, target=0.99)
+    low, high = shown.scales["y"]["range"]
+    assert 0.7 < low < 0.82 and 0.99 < high < 1.03  # the data fills the plot, the target inside it
+    strokes = {s["label"]: s.get("stroke") for s in shown.series}
+    assert strokes["this trial — mword"] == rgb(MWORD_RED) and strokes["pair arm 1 — human"] == rgb(
+        HUMAN_ORANGE
+    )
+    target = shown.series[-1]
+    assert target["stroke"] not in (rgb(MWORD_RED), rgb(HUMAN_ORANGE)) and "dash" in target
+    assert len(shown.data) == len(shown.series) == 5 and len(shown.data[0]) == 9  # steps 0..8
+    alone = plots.content(plots.trial_curves("human", (0.8,), []), 8, target=0.99)
+    assert len(alone.series) == 5 and all(np.isnan(alone.data[k]).all() for k in (2, 3))  # no old pair
+    heights = plots.content(plots.trial_curves("human", (4.0, None, 2.5), []), 2)
+    assert np.isnan(heights.data[1][1]) and heights.scales["y"]["range"][0] >= 0.0

@@ -100,6 +100,8 @@ class ConsoleSnapshot:
     plan_check: PlanCheck | None = None  # what the guard makes of the human's plan
     pair_next: str | None = None  # "arm 2, mword": the pair's arm still to start, once one is done
     pair_done: bool = False  # both arms of the pair shown are in
+    pair_actors: tuple[str, ...] = ()  # who acted in each finished arm
+    pair_heights: tuple[tuple[float | None, ...], ...] = ()  # wrinkle height per step of each
     reach: tuple[np.ndarray, ...] = ()  # where the finger may press, outlined on the image
 
     @property

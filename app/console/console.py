@@ -216,6 +216,8 @@ class Console:
                 rows=tuple(state.rows),
                 pair_table=pair.table_markdown() if pair is not None and finished else None,
                 pair_arms=tuple(tuple(arm.relative) for arm in pair.arms) if pair is not None else (),
+                pair_actors=tuple(arm.actor for arm in pair.arms) if pair is not None else (),
+                pair_heights=tuple(tuple(arm.heights) for arm in pair.arms) if pair is not None else (),
                 controller=self.control.holder,
                 robot_state=self.rig.robot.state(),
                 estopped=self.ops.estopped,

@@ -17,7 +17,7 @@ import numpy as np
 import viser
 
 from ..policies import HUMAN, available_policies
-from . import status
+from . import plots, status
 from .commands import ConsoleSnapshot, Handler, PageCommands
 from .control import check_before_cast
 from .panel import SETTINGS, ClientPanel, PanelView
@@ -267,14 +267,30 @@ class Pages:
             with self._lock:
                 pages = list(self.pages.values())
             trial = snap.engine.trial
-            current = list(trial.relative) if trial else []
+            actor = trial.policy if trial else None
             rule = snap.engine.config.stop  # the running trial's own, not the panel's next one
-            max_steps, target = rule.max_steps, rule.target_relative_coverage
-            data = ClientPanel.series_data(current, max_steps, target, snap.pair_arms)
+            rc = plots.content(
+                plots.trial_curves(
+                    actor,
+                    trial.relative if trial else (),
+                    list(zip(snap.pair_actors, snap.pair_arms, strict=True)),
+                ),
+                rule.max_steps,
+                rule.target_relative_coverage,
+            )
+            heights = plots.content(
+                plots.trial_curves(
+                    actor,
+                    trial.heights if trial else (),
+                    list(zip(snap.pair_actors, snap.pair_heights, strict=True)),
+                ),
+                rule.max_steps,
+            )
             for page in pages:
                 self._keep_blind(page, snap.blind)
                 page.panel.show(self._view(page, snap))
-                page.panel.plot_data(data)
+                page.panel.show_plot(page.panel.plot, rc)
+                page.panel.show_plot(page.panel.height_plot, heights)
                 page.panel.update(page.pair_table, "content", snap.pair_table or PAIR_INTRO)
                 observer = snap.controller != page.client.client_id
                 for handle in (page.pair_order, page.pair_button):

@@ -5,7 +5,6 @@ this module only builds the widgets and applies a `PanelView` to them, sending o
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -16,6 +15,7 @@ import viser.uplot
 from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
 from robot.tasks import TASKS
 
+from . import plots
 from .settings import TrialSettings
 
 SETTINGS = (
@@ -75,6 +75,19 @@ def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
     )
 
 
+def add_plot(gui: Any, content: plots.PlotContent, title: str, y_label: str, aspect: float) -> Any:
+    """A live plot with its legend shown (the actors' names in their image colours)."""
+    return gui.add_uplot(
+        content.data,
+        content.series,
+        title=title,
+        aspect=aspect,
+        legend=viser.uplot.Legend(show=True, live=False),
+        scales=content.scales,
+        axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label=y_label)),
+    )
+
+
 class ClientPanel:
     def __init__(
         self,
@@ -109,23 +122,20 @@ class ClientPanel:
         self.study_folder = gui.add_folder("Study", visible=study)
         self.study_start: Any = None  # the study's Start button, when the console walks a plan
         self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
-        self.plot = gui.add_uplot(
-            self.series_data([], settings.max_steps, settings.target_rc),
-            (
-                viser.uplot.Series(label="step"),
-                viser.uplot.Series(label="this trial", stroke="#d62728", width=2),
-                viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
-                viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
-                viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0)),
-            ),
-            title="rC per step — solid: this trial · dashed: pair arms · grey: target",
-            aspect=2.0,
-            legend=viser.uplot.Legend(show=False),
-            scales={
-                "x": viser.uplot.Scale(time=False, auto=True),
-                "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05)),
-            },
-            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label="rC")),
+        empty = plots.trial_curves(None, [], [])
+        self.plot = add_plot(
+            gui,
+            plots.content(empty, settings.max_steps, settings.target_rc),
+            "rC per step — solid: this trial · dashed: pair arms · dotted: stop target",
+            "rC",
+            2.0,
+        )
+        self.height_plot = add_plot(
+            gui,
+            plots.content(empty, settings.max_steps),
+            "Wrinkle height per step (depth camera)",
+            "mm RMS",
+            3.0,
         )
         with gui.add_folder("Trial"):
             self.inputs: dict[str, Any] = {
@@ -192,20 +202,6 @@ class ClientPanel:
         self.enter = gui.add_command("Execute", hotkey="enter", description="Execute the planned push")
         self.escape = gui.add_command("Cancel clicks", hotkey="escape", description="Forget the clicks")
 
-    @staticmethod
-    def series_data(
-        current: Sequence[float], max_steps: int, target: float, arms: Sequence[Sequence[float]] = ()
-    ) -> tuple[np.ndarray, ...]:
-        """x = step numbers 0..n (at least the step budget, growing past it), the trial's rC, up
-        to two pair arms (not padded past their end) and the target line."""
-        length = max([len(current), *[len(a) for a in arms], max_steps + 1])
-
-        def padded(values: Sequence[float]) -> np.ndarray:
-            return np.array(list(values) + [np.nan] * (length - len(values)), float)
-
-        arm_series = [padded(a) for a in arms[:2]] + [np.full(length, np.nan)] * (2 - len(arms[:2]))
-        return (np.arange(length, dtype=float), padded(current), *arm_series, np.full(length, target))
-
     def update(self, handle: Any, attribute: str, value: Any) -> None:
         """Send a property only when it changed (every assignment is a websocket message)."""
         key = (id(handle), attribute)
@@ -250,9 +246,12 @@ class ClientPanel:
         if self.auto.value != value:
             self.auto.value = value  # type: ignore[misc]  # viser's stub marks it read-only; it is not
 
-    def plot_data(self, data: tuple[np.ndarray, ...]) -> None:
-        old = self.plot.data
-        if len(old) != len(data) or not all(
-            np.array_equal(a, b, equal_nan=True) for a, b in zip(old, data, strict=True)
+    def show_plot(self, plot: Any, content: plots.PlotContent) -> None:
+        """Send a plot's data, series and scales, each only when it changed."""
+        old = plot.data
+        if len(old) != len(content.data) or not all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(old, content.data, strict=True)
         ):
-            self.plot.data = data
+            plot.data = content.data
+        self.update(plot, "series", content.series)
+        self.update(plot, "scales", content.scales)
