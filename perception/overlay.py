@@ -5,11 +5,15 @@ draws them all; the replay and its HTML export use the same colours.
 
 Colours (one meaning each, everywhere): mWORD's action red, the human's orange; per-block
 arrows white; the centre block a white box; the centre of mass a magenta cross. The heatmap is
-viridis (purple → green → yellow), which stands out on a blue cloth, on a FIXED scale: the block
-magnitude (the Gabor orientation contrast, max − min over θ) is shown from 0 (no tint) to
-`HEATMAP_FULL_SCALE` (full colour), and tint opacity grows with its square root, so a flat cloth
-(peaks ≈ 0.06 in the simulated world) looks untinted and a crumpled one (peaks 3–7) lights up —
-the colours of two frames can be compared. Arrow length uses the same scale.
+viridis (purple → green → yellow, colour ∝ √magnitude so the common low values are not all
+purple) on a FIXED scale: the block magnitude (the Gabor orientation
+contrast, max − min over θ; it has no unit) is shown from 0 (no tint) to `HEATMAP_FULL_SCALE`
+(full colour), so a flat cloth (peaks ≈ 0.06 in the simulated world) looks untinted and a
+crumpled one (peaks 3–7) lights up — the colours of two frames can be compared. A tint alone
+vanishes on a cloth of the colormap's own hue (purple on blue changed pixels by ~9/255), so every
+tinted block starts at `HEATMAP_MIN_ALPHA` and iso-lines at `HEATMAP_LEVELS`, each in its level's
+colour over a black edge, outline the wrinkles on any cloth; an on-image scale bar names the
+levels. Arrow length uses the same scale.
 """
 
 from __future__ import annotations
@@ -28,8 +32,11 @@ WHITE: BGR = (255, 255, 255)
 BLACK: BGR = (0, 0, 0)
 MAGENTA: BGR = (255, 0, 255)
 HEATMAP_FULL_SCALE = 6.0  # block magnitude shown at full colour (see the module docstring)
-HEATMAP_MAX_ALPHA = 0.7
+HEATMAP_MAX_ALPHA = 0.75
+HEATMAP_MIN_ALPHA = 0.3  # a tinted block is never fainter than this
 HEATMAP_FLOOR = 0.02  # scaled magnitudes below this are not tinted at all
+HEATMAP_LEVELS = (0.75, 1.5, 3.0)  # magnitudes outlined by iso-lines (and ticked on the scale bar)
+HEATMAP_UNIT = "wrinkle magnitude (Gabor contrast, no unit)"
 
 
 def actor_colour(actor: str) -> BGR:
@@ -54,18 +61,64 @@ def scaled_magnitude(result: MwordResult) -> np.ndarray:
 def heatmap_image(result: MwordResult) -> tuple[np.ndarray, np.ndarray]:
     """Full-size viridis colour and per-pixel opacity of the block magnitudes (blocks stay crisp)."""
     scaled = scaled_magnitude(result)
-    blocks = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    blocks = cv2.applyColorMap((np.sqrt(scaled) * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
     height, width = result.image_size
     colour = cv2.resize(blocks, (width, height), interpolation=cv2.INTER_NEAREST)
-    opacity = np.where(scaled < HEATMAP_FLOOR, 0.0, np.sqrt(scaled) * HEATMAP_MAX_ALPHA)
+    strength = HEATMAP_MIN_ALPHA + np.sqrt(scaled) * (HEATMAP_MAX_ALPHA - HEATMAP_MIN_ALPHA)
+    opacity = np.where(scaled < HEATMAP_FLOOR, 0.0, strength)
     alpha = cv2.resize(opacity.astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
     return colour, alpha
 
 
 def colour_bar(width: int = 240, height: int = 14) -> np.ndarray:
-    """The heatmap's scale as a BGR strip, 0 on the left to HEATMAP_FULL_SCALE on the right."""
+    """The heatmap's colours as a BGR strip, 0 on the left to HEATMAP_FULL_SCALE on the right; a
+    magnitude m sits at √(m / full scale) of the width."""
     ramp = np.linspace(0, 255, width).astype(np.uint8)[None, :].repeat(height, axis=0)
     return cv2.applyColorMap(ramp, cv2.COLORMAP_VIRIDIS)
+
+
+def level_colour(magnitude: float) -> BGR:
+    """The heatmap's colour at a magnitude on the fixed scale."""
+    value = np.uint8(np.sqrt(np.clip(magnitude / HEATMAP_FULL_SCALE, 0.0, 1.0)) * 255)
+    b, g, r = cv2.applyColorMap(np.array([[value]], np.uint8), cv2.COLORMAP_VIRIDIS)[0, 0]
+    return int(b), int(g), int(r)
+
+
+def draw_heat_lines(image: np.ndarray, result: MwordResult, scale: int = 1) -> None:
+    """Iso-lines of the block magnitude at `HEATMAP_LEVELS` (on the cloth only): each level's
+    colour over a black edge, so the wrinkles' outline shows whatever the cloth's colour."""
+    height, width = result.image_size
+    smooth = cv2.resize(result.magnitude.astype(np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
+    smooth = np.where(result.mask, smooth, 0.0)
+    for level in HEATMAP_LEVELS:
+        inside = (smooth >= level).astype(np.uint8)
+        contours, _ = cv2.findContours(inside, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(image, contours, -1, BLACK, 4 * scale, cv2.LINE_AA)
+        cv2.drawContours(image, contours, -1, level_colour(level), 2 * scale, cv2.LINE_AA)
+
+
+def draw_heat_legend(image: np.ndarray, scale: int = 1) -> None:
+    """The heatmap's scale on the image itself (bottom left): the colour bar, ticks at 0, the
+    iso-line levels and full scale, and what is measured."""
+    font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale
+    bar_w, bar_h, pad = 180 * scale, 10 * scale, 6 * scale
+    x0, y1 = pad + 4, image.shape[0] - pad - 4
+    y0 = y1 - bar_h - 34 * scale
+    text_w = cv2.getTextSize(HEATMAP_UNIT, font, size, 1)[0][0]
+    cv2.rectangle(
+        image, (x0 - pad, y0 - pad), (x0 + max(bar_w + 10 * scale, text_w) + pad, y1 + 2), BLACK, -1
+    )
+    bar = colour_bar(bar_w, bar_h)
+    top = y0 + 14 * scale
+    image[top : top + bar_h, x0 : x0 + bar_w] = bar
+    cv2.putText(image, HEATMAP_UNIT, (x0, y0 + 8 * scale), font, size, WHITE, 1, cv2.LINE_AA)
+    labelled = -(10**6)
+    for tick in (0.0, *HEATMAP_LEVELS, HEATMAP_FULL_SCALE):
+        x = x0 + int(round(np.sqrt(tick / HEATMAP_FULL_SCALE) * (bar_w - 1)))  # the colour is ∝ √
+        cv2.line(image, (x, top + bar_h), (x, top + bar_h + 3 * scale), WHITE, 1)
+        if x - labelled >= 30 * scale:  # every tick marked; labelled where the text has room
+            cv2.putText(image, f"{tick:g}", (x - 4 * scale, y1 - 2), font, size, WHITE, 1, cv2.LINE_AA)
+            labelled = x
 
 
 def _point(p: tuple[float, float] | np.ndarray) -> tuple[int, int]:
@@ -98,6 +151,7 @@ def draw_overlay(
         colour, alpha = heatmap_image(result)
         alpha = np.where(result.mask, alpha, 0.0)[..., None]
         out = (out * (1.0 - alpha) + colour * alpha).astype(np.uint8)
+        draw_heat_lines(out, result, scale)
     block_h, block_w = result.block_size
     if layers.arrows:
         scaled = scaled_magnitude(result)
@@ -122,6 +176,8 @@ def draw_overlay(
         cv2.drawMarker(out, _point(result.com), MAGENTA, cv2.MARKER_CROSS, 14 * scale, 2 * scale, cv2.LINE_AA)
     if layers.action and result.operation_point is not None and result.stretch_end is not None:
         draw_action(out, result.operation_point, result.stretch_end, "mword", scale)
+    if layers.heatmap:
+        draw_heat_legend(out, scale)  # last: nothing covers the scale
     return out
 
 

@@ -469,3 +469,23 @@ def test_the_plot_fits_its_data_and_colours_each_actor_as_the_image_does():
     assert len(alone.series) == 5 and all(np.isnan(alone.data[k]).all() for k in (2, 3))  # no old pair
     heights = plots.content(plots.trial_curves("human", (4.0, None, 2.5), []), 2)
     assert np.isnan(heights.data[1][1]) and heights.scales["y"]["range"][0] >= 0.0
+
+
+def test_the_heatmap_shows_on_a_blue_cloth_and_carries_its_scale_on_the_image():
+    import cv2
+
+    from perception.mword import MwordConfig, analyze
+    from perception.overlay import OverlayLayers, draw_overlay
+
+    image = cv2.imread("tests/fixtures/v1-mword-easy-seed0/frames/0000.jpg")  # the sim's blue cloth
+    result = analyze(image, MwordConfig())
+    heat_only = OverlayLayers(arrows=False, com=False, center_block=False, action=False)
+    drawn = draw_overlay(image, result, heat_only)
+    change = np.abs(drawn.astype(int) - image.astype(int)).max(axis=2)
+    assert np.median(change[result.mask]) >= 15  # was ~9/255 with the tint alone
+    corner = drawn[-120:, :420]  # the scale bar, bottom left: its yellow end is on the image
+    assert np.any((corner[..., 2] > 200) & (corner[..., 1] > 200) & (corner[..., 0] < 80))
+    off = draw_overlay(
+        image, result, OverlayLayers(heatmap=False, arrows=False, com=False, center_block=False)
+    )
+    assert np.array_equal(off[-120:, :420], image[-120:, :420])  # no scale bar without the heatmap

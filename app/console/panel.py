@@ -12,7 +12,7 @@ import numpy as np
 import viser
 import viser.uplot
 
-from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
+from perception.overlay import HEATMAP_FULL_SCALE, HEATMAP_LEVELS, LEGEND, colour_bar
 from robot.tasks import TASKS
 
 from . import plots
@@ -193,9 +193,11 @@ class ClientPanel:
             )
             gui.add_html("".join(_html_swatch(label, colour) for label, colour in LEGEND))
             gui.add_image(colour_bar()[..., ::-1], label=None, format="png")
+            levels = ", ".join(f"{level:g}" for level in HEATMAP_LEVELS)
             gui.add_markdown(
-                f"_Heatmap: wrinkle magnitude on a fixed scale, 0 (no tint) → "
-                f"{HEATMAP_FULL_SCALE:g} (yellow)._"
+                f"_Heatmap: wrinkle magnitude (Gabor contrast, no unit) on a fixed scale, 0 (no tint) → "
+                f"{HEATMAP_FULL_SCALE:g} (yellow), colour ∝ √magnitude; lines at {levels}. Its scale bar "
+                f"is drawn on the image, bottom left._"
             )
         with gui.add_folder("View", expand_by_default=False):
             self.reset_view = gui.add_button("Reset view", color="gray")
