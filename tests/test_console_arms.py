@@ -122,6 +122,7 @@ def test_an_assisted_human_arm_shows_and_records_mwords_layers(console):
     assert not any(box.disabled for box in page.panel.layers.values())
     header = load_session(console.engine.trial.folder).header
     assert header.condition == "human-assisted" and header.shown_layers == LAYER_NAMES
+    wait_for(lambda: not console.engine.busy, timeout=120, what="step 0 recorded")  # Done is off until then
     client.press(page.panel.done)
     wait_for(
         lambda: console.engine.trial.stop is not None and not console.engine.busy,

@@ -18,6 +18,14 @@ from .browser import sim_console
 
 IMAGE_BYTES = 5_000  # a camera frame message; GUI messages are far smaller
 START = "Start trial (reset / crumple)"
+LAYER_LABELS = (
+    "Heatmap",
+    "Per-block arrows",
+    "Centre block",
+    "Centre of mass",
+    "Proposal / plan",
+    "Arm's reach (dashed outline)",
+)
 
 
 @pytest.fixture(scope="module")
@@ -178,7 +186,7 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     take_control(page, console, client)
     start_trial(page, console)
     page.get_by_text("Overlay (this page only)").click()
-    for label in ("Heatmap", "Per-block arrows", "Centre block", "Centre of mass", "Proposal / plan"):
+    for label in LAYER_LABELS:
         page.get_by_label(label).uncheck()
     shown = console.pages.pages[client.client_id]
     wait_for(  # the console has sent this page the new trial's frame with every overlay off

@@ -84,6 +84,7 @@ class Console:
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
         self._reach: tuple[object, tuple[np.ndarray, ...]] = (None, ())  # (camera pose, outline)
+        self._reach_wanted: object = None  # the camera pose being worked out
         self.clicks = HumanClicks(
             self.state, self.lock, engine, self.control, self.layout, self.notify, self.refresh
         )
@@ -236,15 +237,28 @@ class Console:
             )
 
     def _reach_outline(self, observation: Any) -> tuple[np.ndarray, ...]:
-        """Where the finger may press, outlined on the image: worked out once per camera pose
-        (0.3 s of offline IK), from the robot's own guard."""
+        """Where the finger may press, outlined on the image, from the robot's own guard: worked
+        out once per camera pose on a thread of its own (thousands of offline IK solves: 0.3 s
+        quiet, many seconds on a loaded machine), so no page waits for it; () until it is ready."""
         if observation is None:
             return ()
         frame = observation.frame
         key = (repr(frame.intrinsics), np.asarray(frame.base_T_cam).tobytes())
-        if self._reach[0] != key and not self.ops.estopped:  # engaged, the guard refuses every push
-            mask = reach_mask(frame, self.rig.table, self.rig.robot.check_push)
-            self._reach = (key, reach_outline(mask))
+        if self._reach[0] != key and self._reach_wanted != key and not self.ops.estopped:
+            self._reach_wanted = key  # engaged, the guard refuses every push: asked again after
+
+            def work() -> None:
+                try:
+                    outline = reach_outline(reach_mask(frame, self.rig.table, self.rig.robot.check_push))
+                except Exception:  # the live view goes on without the outline
+                    log.exception("could not work out the arm's reach on the image")
+                    return
+                if not self.ops.estopped:  # pressed meanwhile: every probe was refused
+                    self._reach = (key, outline)
+                else:
+                    self._reach_wanted = None
+
+            threading.Thread(target=work, name="console-reach", daemon=True).start()
         return self._reach[1]
 
     # --- control ----------------------------------------------------------------------------
