@@ -59,6 +59,19 @@ def reach_outline(mask: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(contours)
 
 
+@dataclass(frozen=True, eq=False)
+class ReachMap:
+    """Where the finger may not press (dimmed on the image) and the boundary (outlined)."""
+
+    outside: np.ndarray
+    outline: tuple[np.ndarray, ...]
+
+
+def reach_map(frame: Frame, table: TableGeometry, check: Check) -> ReachMap:
+    mask = reach_mask(frame, table, check)
+    return ReachMap(~mask, reach_outline(mask))
+
+
 @dataclass(frozen=True)
 class PlanCheck:
     """A plan as the robot would take it: `allowed` False with `reason` in image terms, or True

@@ -100,23 +100,23 @@ def draw_heat_lines(image: np.ndarray, result: MwordResult, scale: int = 1) -> N
 def draw_heat_legend(image: np.ndarray, scale: int = 1) -> None:
     """The heatmap's scale on the image itself (bottom left): the colour bar, ticks at 0, the
     iso-line levels and full scale, and what is measured."""
-    font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale
-    bar_w, bar_h, pad = 180 * scale, 10 * scale, 6 * scale
+    font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.3 * scale
+    bar_w, bar_h, pad = 130 * scale, 8 * scale, 5 * scale
     x0, y1 = pad + 4, image.shape[0] - pad - 4
-    y0 = y1 - bar_h - 34 * scale
+    y0 = y1 - bar_h - 26 * scale
     text_w = cv2.getTextSize(HEATMAP_UNIT, font, size, 1)[0][0]
     cv2.rectangle(
         image, (x0 - pad, y0 - pad), (x0 + max(bar_w + 10 * scale, text_w) + pad, y1 + 2), BLACK, -1
     )
     bar = colour_bar(bar_w, bar_h)
-    top = y0 + 14 * scale
+    top = y0 + 10 * scale
     image[top : top + bar_h, x0 : x0 + bar_w] = bar
-    cv2.putText(image, HEATMAP_UNIT, (x0, y0 + 8 * scale), font, size, WHITE, 1, cv2.LINE_AA)
+    cv2.putText(image, HEATMAP_UNIT, (x0, y0 + 6 * scale), font, size, WHITE, 1, cv2.LINE_AA)
     labelled = -(10**6)
     for tick in (0.0, *HEATMAP_LEVELS, HEATMAP_FULL_SCALE):
         x = x0 + int(round(np.sqrt(tick / HEATMAP_FULL_SCALE) * (bar_w - 1)))  # the colour is ∝ √
         cv2.line(image, (x, top + bar_h), (x, top + bar_h + 3 * scale), WHITE, 1)
-        if x - labelled >= 30 * scale:  # every tick marked; labelled where the text has room
+        if x - labelled >= 22 * scale:  # every tick marked; labelled where the text has room
             cv2.putText(image, f"{tick:g}", (x - 4 * scale, y1 - 2), font, size, WHITE, 1, cv2.LINE_AA)
             labelled = x
 
@@ -191,6 +191,7 @@ LEGEND: tuple[tuple[str, BGR], ...] = (
 
 REFUSED_RED: BGR = (40, 40, 230)  # a refused plan: dashed, crossed and labelled, never a solid arrow
 REACH_LABEL = "arm's reach"
+REACH_DIM = 0.6  # brightness kept outside the reach
 
 
 def draw_label(image: np.ndarray, text: str, anchor: tuple[float, float], colour: BGR) -> None:
@@ -227,9 +228,11 @@ def draw_refused(image: np.ndarray, start: tuple[float, float], end: tuple[float
     draw_label(image, label, (end[0] + 10, end[1] + 24), REFUSED_RED)
 
 
-def draw_reach(image: np.ndarray, outline: tuple[np.ndarray, ...]) -> None:
-    """Where the finger may press (the robot's workspace and reach on the image): a dashed
-    black-and-white boundary, visible on any cloth, labelled once."""
+def draw_reach(image: np.ndarray, outline: tuple[np.ndarray, ...], outside: np.ndarray | None = None) -> None:
+    """Where the finger may press (the robot's workspace and reach on the image): what lies
+    `outside` dimmed, the boundary dashed black and white (visible on any cloth), labelled once."""
+    if outside is not None:
+        image[outside] = (image[outside] * REACH_DIM).astype(np.uint8)
     for contour in outline:
         points = contour.reshape(-1, 2).astype(float)
         for a, b in zip(points, np.roll(points, -1, axis=0), strict=True):

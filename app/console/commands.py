@@ -11,12 +11,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-import numpy as np
-
 from ..actions import PixelAction
 from ..engine import EngineSnapshot
 from ..policies import HUMAN
-from ..reach import PlanCheck
+from ..reach import PlanCheck, ReachMap
 from .control import BadMessage
 
 Handler = Callable[[Any], None]
@@ -102,7 +100,7 @@ class ConsoleSnapshot:
     pair_done: bool = False  # both arms of the pair shown are in
     pair_actors: tuple[str, ...] = ()  # who acted in each finished arm
     pair_heights: tuple[tuple[float | None, ...], ...] = ()  # wrinkle height per step of each
-    reach: tuple[np.ndarray, ...] = ()  # where the finger may press, outlined on the image
+    reach: ReachMap | None = None  # where the finger may press, on the image
 
     @property
     def plan(self) -> PixelAction | None:

@@ -25,7 +25,7 @@ from robot.protocols import DeviceUnavailable
 from ..actions import ActionError
 from ..engine import EngineBusy, Ticket, TrialEngine
 from ..policies import HUMAN, available_policies
-from ..reach import reach_mask, reach_outline
+from ..reach import ReachMap, reach_map
 from . import status
 from .clicks import HumanClicks
 from .commands import ConsoleSnapshot, Handler
@@ -83,7 +83,7 @@ class Console:
         self.study = study
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
-        self._reach: tuple[object, tuple[np.ndarray, ...]] = (None, ())  # (camera pose, outline)
+        self._reach: tuple[object, ReachMap | None] = (None, None)  # (camera pose, its reach)
         self._reach_wanted: object = None  # the camera pose being worked out
         self.clicks = HumanClicks(
             self.state, self.lock, engine, self.control, self.layout, self.notify, self.refresh
@@ -233,15 +233,15 @@ class Console:
                 if pair is None or pair.next_actor is None or pair.running is not None
                 else f"arm {len(pair.arms) + 1}, {pair.next_actor}",
                 pair_done=pair is not None and pair.done,
-                reach=self._reach_outline(engine.last),
+                reach=self._reach_map(engine.last),
             )
 
-    def _reach_outline(self, observation: Any) -> tuple[np.ndarray, ...]:
+    def _reach_map(self, observation: Any) -> ReachMap | None:
         """Where the finger may press, outlined on the image, from the robot's own guard: worked
         out once per camera pose on a thread of its own (thousands of offline IK solves: 0.3 s
-        quiet, many seconds on a loaded machine), so no page waits for it; () until it is ready."""
+        quiet, many seconds on a loaded machine), so no page waits for it; None until it is ready."""
         if observation is None:
-            return ()
+            return None
         frame = observation.frame
         key = (repr(frame.intrinsics), np.asarray(frame.base_T_cam).tobytes())
         if self._reach[0] != key and self._reach_wanted != key and not self.ops.estopped:
@@ -249,12 +249,12 @@ class Console:
 
             def work() -> None:
                 try:
-                    outline = reach_outline(reach_mask(frame, self.rig.table, self.rig.robot.check_push))
+                    found = reach_map(frame, self.rig.table, self.rig.robot.check_push)
                 except Exception:  # the live view goes on without the outline
                     log.exception("could not work out the arm's reach on the image")
                     return
                 if not self.ops.estopped:  # pressed meanwhile: every probe was refused
-                    self._reach = (key, outline)
+                    self._reach = (key, found)
                 else:
                     self._reach_wanted = None
 

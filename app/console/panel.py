@@ -44,7 +44,7 @@ ESTOP_KEY: Literal["S"] = "S"  # a letter no field is focused for; viser ignores
 SHORTCUTS = (
     f"**Keys:** {ESTOP_KEY} = E-STOP · Enter = Execute · Esc = cancel clicks (not while typing in a field)"
 )
-HEADER = "E-stop · control · status"
+HEADER = "E-stop & status"
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from perception import OverlayLayers, draw_overlay
 from perception.overlay import BLACK, HUMAN_ORANGE, WHITE, draw_action, draw_label, draw_reach, draw_refused
 
 from ..actions import PixelAction
-from ..reach import PlanCheck
+from ..reach import PlanCheck, ReachMap
 
 FIRST_CLICK_RADIUS = 16
 
@@ -35,7 +35,7 @@ class Marks:
     planned: PixelAction | None
     proposal: PixelAction | None
     plan_check: PlanCheck | None = None  # what the guard makes of `planned`
-    reach: tuple[np.ndarray, ...] = ()  # the outline of where the finger may press
+    reach: ReachMap | None = None  # where the finger may press
 
 
 def draw_first_click(image: np.ndarray, point: tuple[float, float]) -> None:
@@ -95,8 +95,8 @@ class Picture:
             cv2.copyTo(drawn, mask, out)
         if flags["action"] and analysed and marks.proposal is not None:
             draw_action(out, marks.proposal.start, marks.proposal.end, marks.actor)
-        if flags.get("reach"):
-            draw_reach(out, marks.reach)
+        if flags.get("reach") and marks.reach is not None:
+            draw_reach(out, marks.reach.outline, marks.reach.outside)
         if marks.planned is not None:
             draw_plan(out, marks.planned, marks.plan_check)
             if marks.second is not None:
