@@ -71,6 +71,14 @@ def test_the_banner_and_strip_name_the_participant_instead_of_the_client():
     assert "Blind arm" in strip(facts(blind=True))
 
 
+def test_after_a_pair_arm_the_hint_names_the_pair_button_and_the_next_arm():
+    stopped = Stop(StopCode.STEP_LIMIT, "")
+    after_one = strip(facts(stage="pair_next", pair_next="arm 2, mword", stop=stopped))
+    assert "Start pair / next arm" in after_one and "arm 2, mword" in after_one
+    assert "Start trial** begins" not in after_one
+    assert "both arms" in strip(facts(stage="pair_done", stop=stopped))
+
+
 def test_the_banner_says_who_has_control_and_the_estop_comes_first():
     assert "You have control" in banner(facts())
     assert "Observing — client 1 has control" in banner(facts(viewer=2))
@@ -225,8 +233,15 @@ def test_both_sessions_of_a_pair_carry_its_id_and_their_arm(tmp_path):
         pair = TrialPair(engine, "easy", 0, ("human", "mword"))
         pair.next_arm()
         first = engine.trial.folder
+        assert not pair.collect_stopped()  # arm 1 is still running: it stays out of the table
+        engine.stop_trial(StopCode.STEP_LIMIT, "at its stop rule")
+        assert pair.collect_stopped() and [a.actor for a in pair.arms] == ["human"]
+        assert pair.next_actor == "mword" and not pair.collect_stopped()  # taken once
         pair.next_arm()
         second = engine.trial.folder
+        engine.stop_trial(StopCode.FLAT, "at its stop rule")
+        assert pair.collect_stopped() and pair.done and pair.next_actor is None  # no press needed
+        assert "| 2 | mword |" in pair.table_markdown()
         engine.close()
     headers = [load_session(folder).header for folder in (first, second)]
     assert headers[0].pair_id == headers[1].pair_id == pair.pair_id
@@ -361,3 +376,116 @@ def test_sigterm_ends_replay_like_ctrl_c(tmp_path):
     replay.send_signal(signal.SIGTERM)
     stderr = replay.communicate(timeout=30)[1]
     assert replay.returncode == 0 and "Traceback" not in stderr, stderr
+
+
+def look_down_guard():
+    from robot.geometry import CameraIntrinsics, TableGeometry, look_down_pose
+    from robot.protocols import Frame
+    from robot.workspace import PandaReach, PushGuard, Workspace
+
+    table = TableGeometry()
+    frame = Frame(
+        np.zeros((480, 640, 3), np.uint8),
+        CameraIntrinsics.from_fovy(640, 480, 55.0),
+        look_down_pose((0.5, 0.0, 0.75)),
+        0.0,
+    )
+    return frame, table, PushGuard(Workspace(), table, PandaReach(), 0.05)
+
+
+def pixel_of(frame, table, x, y):
+    from robot.geometry import project_points
+
+    (uv,) = project_points(frame.intrinsics, frame.base_T_cam, np.array([[x, y, table.cloth_top_z]]))
+    return float(uv[0]), float(uv[1])
+
+
+def test_the_reach_map_allows_the_middle_and_not_beyond_the_workspace_box():
+    from app.reach import reach_mask, reach_outline
+
+    frame, table, guard = look_down_guard()
+    mask = reach_mask(frame, table, guard.check)
+    inside, near_base = pixel_of(frame, table, 0.5, 0.0), pixel_of(frame, table, 0.2, 0.0)
+    assert mask[int(inside[1]), int(inside[0])]
+    assert not mask[int(near_base[1]), int(near_base[0])]  # x 0.2 m: in front of the box's 0.25 m wall
+    assert 0.1 < mask.mean() < 0.9 and len(reach_outline(mask)) >= 1
+
+
+def test_a_refused_plan_says_in_image_terms_which_end_is_out_of_reach():
+    from app.actions import PixelAction
+    from app.reach import OUT_OF_REACH_END, OUT_OF_REACH_START, check_plan
+
+    frame, table, guard = look_down_guard()
+    middle = pixel_of(frame, table, 0.5, 0.0)
+    outward = PixelAction(middle, pixel_of(frame, table, 0.5, 0.34), "human")
+    assert check_plan(outward, frame, table, guard.check, 0.5).allowed  # ends just inside: runs as clicked
+    too_far = PixelAction(middle, pixel_of(frame, table, 0.5, 0.9), "human")  # 0.9 m: never in reach
+    refused = check_plan(too_far, frame, table, guard.check, 0.5)
+    assert not refused.allowed and refused.reason == OUT_OF_REACH_END
+    outside = PixelAction(pixel_of(frame, table, 0.2, 0.0), middle, "human")
+    assert check_plan(outside, frame, table, guard.check, 0.5).reason == OUT_OF_REACH_START
+    longer = PixelAction(middle, pixel_of(frame, table, 0.5, 0.5), "human")  # 0.35 of 0.5 m allowed
+    shortened = check_plan(longer, frame, table, guard.check, 0.5)
+    assert shortened.allowed and shortened.shortened
+    assert middle[1] > shortened.end[1] > longer.end[1] or middle[1] < shortened.end[1] < longer.end[1]
+
+
+def test_a_refused_plan_is_drawn_red_and_its_reason_replaces_the_execute_hint():
+    from app.actions import PixelAction
+    from app.console.picture import draw_plan
+    from app.reach import OUT_OF_REACH_END, PlanCheck
+    from perception.overlay import HUMAN_ORANGE, REFUSED_RED
+
+    plan = PixelAction((100.0, 100.0), (300.0, 100.0), "human")
+    refused, planned = np.zeros((240, 400, 3), np.uint8), np.zeros((240, 400, 3), np.uint8)
+    draw_plan(refused, plan, PlanCheck(False, OUT_OF_REACH_END, label="end out of reach"))
+    draw_plan(planned, plan, None)
+    has = lambda image, colour: bool(np.all(image == colour, axis=2).any())  # noqa: E731
+    assert has(refused, REFUSED_RED) and not has(refused, HUMAN_ORANGE)
+    assert has(planned, HUMAN_ORANGE) and not has(planned, REFUSED_RED)
+    text = strip(facts(stage="refused", refusal=OUT_OF_REACH_END))
+    assert OUT_OF_REACH_END in text and "Execute" not in text.split("  \n")[-1]
+
+
+def test_the_plot_fits_its_data_and_colours_each_actor_as_the_image_does():
+    from app.console import plots
+    from perception.overlay import HUMAN_ORANGE, MWORD_RED
+
+    def rgb(bgr):
+        return "#{:02x}{:02x}{:02x}".format(*bgr[::-1])
+
+    curves = plots.trial_curves("mword", (0.82, 0.9, 0.97), [("human", (0.84, 0.88))])
+    shown = plots.content(curves, 8, target=0.99)
+    low, high = shown.scales["y"]["range"]
+    assert 0.7 < low < 0.82 and 0.99 < high < 1.03  # the data fills the plot, the target inside it
+    strokes = {s["label"]: s.get("stroke") for s in shown.series}
+    assert strokes["this trial — mword"] == rgb(MWORD_RED) and strokes["pair arm 1 — human"] == rgb(
+        HUMAN_ORANGE
+    )
+    target = shown.series[-1]
+    assert target["stroke"] not in (rgb(MWORD_RED), rgb(HUMAN_ORANGE)) and "dash" in target
+    assert len(shown.data) == len(shown.series) == 5 and len(shown.data[0]) == 9  # steps 0..8
+    alone = plots.content(plots.trial_curves("human", (0.8,), []), 8, target=0.99)
+    assert len(alone.series) == 5 and all(np.isnan(alone.data[k]).all() for k in (2, 3))  # no old pair
+    heights = plots.content(plots.trial_curves("human", (4.0, None, 2.5), []), 2)
+    assert np.isnan(heights.data[1][1]) and heights.scales["y"]["range"][0] >= 0.0
+
+
+def test_the_heatmap_shows_on_a_blue_cloth_and_carries_its_scale_on_the_image():
+    import cv2
+
+    from perception.mword import MwordConfig, analyze
+    from perception.overlay import OverlayLayers, draw_overlay
+
+    image = cv2.imread("tests/fixtures/v1-mword-easy-seed0/frames/0000.jpg")  # the sim's blue cloth
+    result = analyze(image, MwordConfig())
+    heat_only = OverlayLayers(arrows=False, com=False, center_block=False, action=False)
+    drawn = draw_overlay(image, result, heat_only)
+    change = np.abs(drawn.astype(int) - image.astype(int)).max(axis=2)
+    assert np.median(change[result.mask]) >= 15  # was ~9/255 with the tint alone
+    corner = drawn[-120:, :420]  # the scale bar, bottom left: its yellow end is on the image
+    assert np.any((corner[..., 2] > 200) & (corner[..., 1] > 200) & (corner[..., 0] < 80))
+    off = draw_overlay(
+        image, result, OverlayLayers(heatmap=False, arrows=False, com=False, center_block=False)
+    )
+    assert np.array_equal(off[-120:, :420], image[-120:, :420])  # no scale bar without the heatmap

@@ -14,6 +14,7 @@ from typing import Any, Protocol
 from ..actions import PixelAction
 from ..engine import EngineSnapshot
 from ..policies import HUMAN
+from ..reach import PlanCheck, ReachMap
 from .control import BadMessage
 
 Handler = Callable[[Any], None]
@@ -31,6 +32,9 @@ class PageCommands(Protocol):
     def take_control(self, event: Any) -> None: ...
 
     def release_control(self, event: Any) -> None: ...
+
+    def request_control(self, event: Any) -> None:
+        """An observer asks the page with control to hand it over (told there, sticky)."""
 
     def start_trial(self, event: Any) -> None: ...
 
@@ -91,6 +95,12 @@ class ConsoleSnapshot:
     controller_name: str | None = None  # "participant B" where the controller gave one
     blind: bool = False  # a blind human arm: no mWORD layer on any page
     study: str | None = None  # the study trial being walked, as one line
+    plan_check: PlanCheck | None = None  # what the guard makes of the human's plan
+    pair_next: str | None = None  # "arm 2, mword": the pair's arm still to start, once one is done
+    pair_done: bool = False  # both arms of the pair shown are in
+    pair_actors: tuple[str, ...] = ()  # who acted in each finished arm
+    pair_heights: tuple[tuple[float | None, ...], ...] = ()  # wrinkle height per step of each
+    reach: ReachMap | None = None  # where the finger may press, on the image
 
     @property
     def plan(self) -> PixelAction | None:

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import viser
 
 from perception.mword import DEFAULT_STRETCH_M
@@ -26,12 +27,14 @@ from ..actions import ActionError
 from ..engine import EngineBusy, Ticket, TrialEngine
 from ..policies import HUMAN, available_policies
 from ..profiles import PROFILES
+from ..reach import ReachMap, reach_map
 from . import status
 from .clicks import HumanClicks
 from .commands import ConsoleSnapshot, Handler
 from .control import BadMessage, Colour, ControlLock, guarded
 from .gate import start_server
 from .pages import Pages
+from .panel import TRIAL_FIXED
 from .settings import TrialSettings
 from .study_walk import StudyWalk
 from .trial_ops import ConsoleState, TrialOps, blind
@@ -78,10 +81,14 @@ class Console:
         intrinsics = self.live.intrinsics
         self.layout = ImageLayout(intrinsics.width, intrinsics.height)
         self.messages: dict[int, str] = {}
+        self._toasts: dict[int, list[tuple[Any, bool]]] = {}  # per page: (toast, is an alarm)
+        self._toast_lock = threading.Lock()
         self.participant_client: int | None = None  # the page that typed the participant's label
         self.study = study
         self._robot_seen = (False, "")  # (e-stopped, fault line) last broadcast
         self._stop_told: object = None  # the trial whose stop was last broadcast
+        self._reach: tuple[object, ReachMap | None] = (None, None)  # (camera pose, its reach)
+        self._reach_wanted: object = None  # the camera pose being worked out
         self.clicks = HumanClicks(
             self.state, self.lock, engine, self.control, self.layout, self.notify, self.refresh
         )
@@ -126,13 +133,29 @@ class Console:
         color: Colour = "blue",
         sticky: bool = False,
     ) -> None:
-        """To the page that caused it (its status line too); a sticky one stays until it is closed."""
+        """To the page that caused it (its status line too); a sticky one stays until it is closed,
+        or until that page's next action (a red alarm: until the e-stop is released)."""
         if client is None:
             return
-        client.add_notification(
+        toast = client.add_notification(
             title, body, auto_close_seconds=None if sticky else 6.0, with_close_button=True, color=color
         )
+        with self._toast_lock:
+            self._toasts.setdefault(client.client_id, []).append((toast, sticky and color == "red"))
         self.messages[client.client_id] = f"{title}: {body}"
+
+    def forget(self, client_id: int, alarms: bool = False) -> None:
+        """Clear a page's toasts and status message: its next action makes them old news. An alarm
+        (e-stop, fault) stays until `alarms` (the e-stop released)."""
+        with self._toast_lock:
+            toasts = self._toasts.pop(client_id, [])
+            kept: list[tuple[Any, bool]] = [(toast, alarm) for toast, alarm in toasts if alarm and not alarms]
+            if kept:
+                self._toasts[client_id] = kept
+        for toast, alarm in toasts:
+            if (alarms or not alarm) and not toast._impl.removed:
+                toast.remove()
+        self.messages.pop(client_id, None)
 
     def broadcast(self, title: str, body: str, color: Colour = "blue") -> None:
         """To every page: events every operator must know; an alarm (red: e-stop, fault) stays on
@@ -160,8 +183,29 @@ class Console:
                 "Study", f"{self.study.line(finished)}: done and marked in the plan's folder", "green"
             )
 
+    def _pair_progress(self) -> None:
+        """A pair arm whose trial has stopped goes into the pair's table and plot at once."""
+        with self.lock:
+            pair = self.state.pair
+            taken = pair is not None and not self.engine.busy and pair.collect_stopped()
+        if taken and pair is not None:
+            after = (
+                f"press Start pair / next arm for arm {len(pair.arms) + 1}"
+                if not pair.done
+                else "both arms are in the table"
+            )
+            self.broadcast("Pair", f"arm {len(pair.arms)} ({pair.arms[-1].actor}) is done: {after}", "green")
+
     def guard(self, handler: Handler, needs_control: bool = True, revert: Handler | None = None) -> Handler:
-        return guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+        """`handler` behind the control check; the page's old toasts and message go first."""
+        checked = guarded(handler, self.control, self.notify, self.refresh, needs_control, revert)
+
+        def callback(event: Any) -> None:
+            if event.client_id is not None:
+                self.forget(event.client_id)
+            checked(event)
+
+        return callback
 
     def who(self, client_id: int | None) -> str:
         """How messages name a page: its participant where the controller gave one."""
@@ -190,6 +234,8 @@ class Console:
                 rows=tuple(state.rows),
                 pair_table=pair.table_markdown() if pair is not None and finished else None,
                 pair_arms=tuple(tuple(arm.relative) for arm in pair.arms) if pair is not None else (),
+                pair_actors=tuple(arm.actor for arm in pair.arms) if pair is not None else (),
+                pair_heights=tuple(tuple(arm.heights) for arm in pair.arms) if pair is not None else (),
                 controller=self.control.holder,
                 robot_state=self.rig.robot.state(),
                 estopped=self.ops.estopped,
@@ -199,13 +245,44 @@ class Console:
                 else self.who(controller),
                 blind=blind(engine.trial, state.settings),
                 study=None if self.study is None else self.study.status(),
+                plan_check=state.plan_check,
+                pair_next=None
+                if pair is None or pair.next_actor is None or pair.running is not None
+                else f"arm {len(pair.arms) + 1}, {pair.next_actor}",
+                pair_done=pair is not None and pair.done,
+                reach=self._reach_map(engine.last),
             )
+
+    def _reach_map(self, observation: Any) -> ReachMap | None:
+        """Where the finger may press, outlined on the image, from the robot's own guard: worked
+        out once per camera pose on a thread of its own (thousands of offline IK solves: 0.3 s
+        quiet, many seconds on a loaded machine), so no page waits for it; None until it is ready."""
+        if observation is None:
+            return None
+        frame = observation.frame
+        key = (repr(frame.intrinsics), np.asarray(frame.base_T_cam).tobytes())
+        if self._reach[0] != key and self._reach_wanted != key and not self.ops.estopped:
+            self._reach_wanted = key  # engaged, the guard refuses every push: asked again after
+
+            def work() -> None:
+                try:
+                    found = reach_map(frame, self.rig.table, self.rig.robot.check_push)
+                except Exception:  # the live view goes on without the outline
+                    log.exception("could not work out the arm's reach on the image")
+                    return
+                if not self.ops.estopped:  # pressed meanwhile: every probe was refused
+                    self._reach = (key, found)
+                else:
+                    self._reach_wanted = None
+
+            threading.Thread(target=work, name="console-reach", daemon=True).start()
+        return self._reach[1]
 
     # --- control ----------------------------------------------------------------------------
     def _stop_work(self, why: str) -> None:
         with self.lock:
             was_running = self.state.auto_run
-            self.state.auto_run = False
+            self.state.auto_run, self.state.interrupted = False, why
             self.state.clear_clicks()
         dropped = self.worker.drop()
         if was_running or dropped:
@@ -229,6 +306,8 @@ class Console:
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.pages.drop(client.client_id)
+        with self._toast_lock:
+            self._toasts.pop(client.client_id, None)
         self.messages.pop(client.client_id, None)
         if self.control.holds(client.client_id):
             self.control.lose(client.client_id, "the page disconnected or stopped answering")
@@ -246,11 +325,30 @@ class Console:
 
     def release_estop(self, event: Any) -> None:
         self.rig.robot.reset_stop()
+        for client_id in list(self.server.get_clients()):
+            self.forget(client_id, alarms=True)  # the red e-stop toasts end with the e-stop
         self.broadcast("E-stop released", f"{self.who(event.client_id)} released the e-stop", "green")
 
     def take_control(self, event: Any) -> None:
         self.control.take(event.client_id)
         self.broadcast("Control", f"{self.who(event.client_id)} has control", "green")
+
+    def request_control(self, event: Any) -> None:
+        holder = self.control.holder
+        if holder is None:
+            raise ActionError("nobody has control: press Take control")
+        if holder == event.client_id:
+            raise ActionError("you have control already")
+        page = self.server.get_clients().get(holder)
+        who = self.who(event.client_id)
+        self.notify(
+            page,
+            "Control requested",
+            f"{who} asks for control: press Release control to hand it over",
+            "yellow",
+            sticky=True,
+        )
+        self.notify(event.client, "Control requested", f"asked {self.who(holder)} to release control", "blue")
 
     def release_control(self, event: Any) -> None:
         self.control.lose(event.client_id, "released")
@@ -308,6 +406,7 @@ class Console:
         self.notify(client, "Bad input", str(error), "red")  # the status line follows at the next refresh
 
     def click(self, event: Any) -> None:
+        self.forget(event.client_id)
         self.clicks.on_click(event)
 
     def cancel_clicks(self, event: Any) -> None:
@@ -316,6 +415,9 @@ class Console:
     def edit_setting(self, name: str, event: Any) -> None:
         if self.engine.busy:
             raise BadMessage(f"{name} cannot change while {self.engine.gate.what}")
+        trial = self.engine.trial
+        if name in TRIAL_FIXED and trial is not None and trial.stop is None:
+            raise ActionError(f"{name} is fixed for the running trial: it applies at the next Start")
         with self.lock:
             self.state.settings.set(name, event.target.value, self.actors)
             if name == "actor":
@@ -391,6 +493,7 @@ class Console:
             self._ticked = now
             self.watch_robot()
             self._study_progress()
+            self._pair_progress()
             self.refresh()
 
     def stop(self) -> None:

@@ -5,17 +5,17 @@ this module only builds the widgets and applies a `PanelView` to them, sending o
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import viser
 import viser.uplot
 
-from perception.overlay import HEATMAP_FULL_SCALE, LEGEND, colour_bar
+from perception.overlay import HEATMAP_FULL_SCALE, HEATMAP_LEVELS, LEGEND, colour_bar
 from robot.tasks import TASKS
 
+from . import plots
 from .settings import TrialSettings
 
 SETTINGS = (
@@ -30,6 +30,9 @@ SETTINGS = (
     "cloth",
     "replicate",
 )
+# Read once at Start, so a trial keeps one stop rule and one stretch: locked while it runs.
+TRIAL_FIXED = ("stretch_cm", "max_steps", "target_rc")
+NEXT_START = "The stop rule: fixed while a trial runs (applies at the next Start)"
 LAYERS = (
     ("heatmap", "Heatmap"),
     ("arrows", "Per-block arrows"),
@@ -37,7 +40,11 @@ LAYERS = (
     ("com", "Centre of mass"),
     ("action", "Proposal / plan"),
 )
-SHORTCUTS = "**Keys:** Enter = Execute · Esc = cancel clicks"
+ESTOP_KEY: Literal["S"] = "S"  # a letter no field is focused for; viser ignores hotkeys while typing
+SHORTCUTS = (
+    f"**Keys:** {ESTOP_KEY} = E-STOP · Enter = Execute · Esc = cancel clicks (not while typing in a field)"
+)
+HEADER = "E-stop & status"
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,7 @@ class PanelView:
     can_execute: bool
     can_finish: bool = False  # a trial is running and nothing moves: Done may end it
     blind: bool = False  # a blind human arm: the overlay boxes are off and locked
+    trial_running: bool = False  # the trial's own settings (its stop rule, its stretch) are locked
 
 
 def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
@@ -64,6 +72,19 @@ def _html_swatch(label: str, bgr: tuple[int, int, int]) -> str:
         f'<div style="display:flex;gap:6px;align-items:center;font-size:0.85em">'
         f'<span style="width:14px;height:14px;background:{colour};border:1px solid #333;'
         f'flex:none"></span>{label}</div>'
+    )
+
+
+def add_plot(gui: Any, content: plots.PlotContent, title: str, y_label: str, aspect: float) -> Any:
+    """A live plot with its legend shown (the actors' names in their image colours)."""
+    return gui.add_uplot(
+        content.data,
+        content.series,
+        title=title,
+        aspect=aspect,
+        legend=viser.uplot.Legend(show=True, live=False),
+        scales=content.scales,
+        axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label=y_label)),
     )
 
 
@@ -79,32 +100,42 @@ class ClientPanel:
         self.client = client
         gui = client.gui
         self._sent: dict[tuple[int, str], Any] = {}
-        self.banner = gui.add_html("")
-        self.estop = gui.add_button("E-STOP", color="red", hint="Stop robot motion now (anyone may press it)")
-        self.release_estop = gui.add_button("Release e-stop / recover", color="orange", visible=False)
-        self.take = gui.add_button("Take control", color="violet")
-        self.release = gui.add_button("Release control", color="gray")
-        self.status = gui.add_markdown("")
+        # The header is a panel of its own, docked above the scrolling control panel: E-STOP, whose
+        # the console is and what it does stay on screen at any scroll and window size (issue 21).
+        self.header = gui.add_panel()
+        with self.header.add_tab(HEADER):
+            self.banner = gui.add_html("")
+            self.estop = gui.add_button(
+                "E-STOP", color="red", hint=f"Stop robot motion now (anyone may press it; key {ESTOP_KEY})"
+            )
+            self.release_estop = gui.add_button("Release e-stop / recover", color="orange", visible=False)
+            self.take = gui.add_button("Take control", color="violet")
+            self.request = gui.add_button(
+                "Request control", color="violet", hint="Ask the page with control to hand it over"
+            )
+            self.release = gui.add_button("Release control", color="gray")
+            self.status = gui.add_markdown("")
+        self.header.dock_above(gui.main_panel)  # the console docks the main panel right first
+        self.estop_key = gui.add_command(
+            "E-STOP", hotkey=ESTOP_KEY, description="Stop robot motion now (anyone may press it)"
+        )
         self.study_folder = gui.add_folder("Study", visible=study)
         self.study_start: Any = None  # the study's Start button, when the console walks a plan
         self.progress = gui.add_progress_bar(100.0, animated=True, visible=False, color="blue")
-        self.plot = gui.add_uplot(
-            self.series_data([], settings.max_steps, settings.target_rc),
-            (
-                viser.uplot.Series(label="step"),
-                viser.uplot.Series(label="this trial", stroke="#d62728", width=2),
-                viser.uplot.Series(label="pair arm 1", stroke="#ff7f0e", width=2, dash=(6.0, 4.0)),
-                viser.uplot.Series(label="pair arm 2", stroke="#2ca02c", width=2, dash=(6.0, 4.0)),
-                viser.uplot.Series(label="target", stroke="#888888", width=1, dash=(3.0, 3.0)),
-            ),
-            title="rC per step — solid: this trial · dashed: pair arms · grey: target",
-            aspect=2.0,
-            legend=viser.uplot.Legend(show=False),
-            scales={
-                "x": viser.uplot.Scale(time=False, auto=True),
-                "y": viser.uplot.Scale(auto=False, range=(0.0, 1.05)),
-            },
-            axes=(viser.uplot.Axis(label="step", incrs=(1, 2, 5, 10, 20, 50)), viser.uplot.Axis(label="rC")),
+        empty = plots.trial_curves(None, [], [])
+        self.plot = add_plot(
+            gui,
+            plots.content(empty, settings.max_steps, settings.target_rc),
+            "rC per step — solid: this trial · dashed: pair arms · dotted: stop target",
+            "rC",
+            2.0,
+        )
+        self.height_plot = add_plot(
+            gui,
+            plots.content(empty, settings.max_steps),
+            "Wrinkle height per step (depth camera)",
+            "mm RMS",
+            3.0,
         )
         with gui.add_folder("Trial"):
             self.inputs: dict[str, Any] = {
@@ -120,10 +151,15 @@ class ClientPanel:
                     min=0.5,
                     max=50.0,
                     step=0.5,
-                    hint="Fixed push distance on the cloth, shared by the human and every policy",
+                    hint="Fixed push distance on the cloth, shared by the human and every policy; "
+                    "fixed while a trial runs (applies at the next Start)",
                 ),
-                "max_steps": gui.add_number("Max steps", settings.max_steps, min=1, max=10_000, step=1),
-                "target_rc": gui.add_number("Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005),
+                "max_steps": gui.add_number(
+                    "Max steps", settings.max_steps, min=1, max=10_000, step=1, hint=NEXT_START
+                ),
+                "target_rc": gui.add_number(
+                    "Stop at rC >", settings.target_rc, min=0.5, max=1.0, step=0.005, hint=NEXT_START
+                ),
                 "assisted": gui.add_checkbox(
                     "Human sees mWORD (assisted)",
                     settings.assisted,
@@ -152,30 +188,21 @@ class ClientPanel:
         self.pair_folder = gui.add_folder("Side by side", expand_by_default=False)
         with gui.add_folder("Overlay (this page only)", expand_by_default=False):
             self.layers = {name: gui.add_checkbox(label, True) for name, label in LAYERS}
+            self.reach = gui.add_checkbox(
+                "Arm's reach (dashed outline)", True, hint="Where the finger may press: the robot's limits"
+            )
             gui.add_html("".join(_html_swatch(label, colour) for label, colour in LEGEND))
             gui.add_image(colour_bar()[..., ::-1], label=None, format="png")
+            levels = ", ".join(f"{level:g}" for level in HEATMAP_LEVELS)
             gui.add_markdown(
-                f"_Heatmap: wrinkle magnitude on a fixed scale, 0 (no tint) → "
-                f"{HEATMAP_FULL_SCALE:g} (yellow)._"
+                f"_Heatmap: wrinkle magnitude (Gabor contrast, no unit) on a fixed scale, 0 (no tint) → "
+                f"{HEATMAP_FULL_SCALE:g} (yellow), colour ∝ √magnitude; lines at {levels}. Its scale bar "
+                f"is drawn on the image, bottom left._"
             )
         with gui.add_folder("View", expand_by_default=False):
             self.reset_view = gui.add_button("Reset view", color="gray")
         self.enter = gui.add_command("Execute", hotkey="enter", description="Execute the planned push")
         self.escape = gui.add_command("Cancel clicks", hotkey="escape", description="Forget the clicks")
-
-    @staticmethod
-    def series_data(
-        current: Sequence[float], max_steps: int, target: float, arms: Sequence[Sequence[float]] = ()
-    ) -> tuple[np.ndarray, ...]:
-        """x = step numbers 0..n (at least the step budget, growing past it), the trial's rC, up
-        to two pair arms (not padded past their end) and the target line."""
-        length = max([len(current), *[len(a) for a in arms], max_steps + 1])
-
-        def padded(values: Sequence[float]) -> np.ndarray:
-            return np.array(list(values) + [np.nan] * (length - len(values)), float)
-
-        arm_series = [padded(a) for a in arms[:2]] + [np.full(length, np.nan)] * (2 - len(arms[:2]))
-        return (np.arange(length, dtype=float), padded(current), *arm_series, np.full(length, target))
 
     def update(self, handle: Any, attribute: str, value: Any) -> None:
         """Send a property only when it changed (every assignment is a websocket message)."""
@@ -192,7 +219,8 @@ class ClientPanel:
         observer = not view.controlling
         for name, handle in self.inputs.items():
             self.revert(name, view.settings[name])
-            self.update(handle, "disabled", observer or view.busy)
+            locked = view.trial_running and name in TRIAL_FIXED
+            self.update(handle, "disabled", observer or view.busy or locked)
         self.update(self.auto, "disabled", observer or view.estop)
         self.revert_auto(view.auto_run)
         self.update(self.start, "disabled", observer or view.busy or view.estop)
@@ -205,6 +233,7 @@ class ClientPanel:
             self.update(box, "disabled", view.blind)
         self.update(self.cancel, "disabled", observer or view.busy)
         self.update(self.take, "disabled", view.someone_controls)
+        self.update(self.request, "visible", view.someone_controls and observer)
         self.update(self.release, "disabled", observer)
         self.update(self.release_estop, "visible", view.estop)
         self.update(self.release_estop, "disabled", observer)
@@ -219,9 +248,12 @@ class ClientPanel:
         if self.auto.value != value:
             self.auto.value = value  # type: ignore[misc]  # viser's stub marks it read-only; it is not
 
-    def plot_data(self, data: tuple[np.ndarray, ...]) -> None:
-        old = self.plot.data
-        if len(old) != len(data) or not all(
-            np.array_equal(a, b, equal_nan=True) for a, b in zip(old, data, strict=True)
+    def show_plot(self, plot: Any, content: plots.PlotContent) -> None:
+        """Send a plot's data, series and scales, each only when it changed."""
+        old = plot.data
+        if len(old) != len(content.data) or not all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(old, content.data, strict=True)
         ):
-            self.plot.data = data
+            plot.data = content.data
+        self.update(plot, "series", content.series)
+        self.update(plot, "scales", content.scales)

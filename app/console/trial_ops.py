@@ -19,6 +19,7 @@ from ..actions import ActionError, PixelAction
 from ..engine import StopRule, Ticket, TrialConfig, TrialEngine, TrialSnapshot
 from ..pairing import TrialPair
 from ..policies import HUMAN, Policy, make_policy
+from ..reach import PlanCheck
 from ..records import StopCode, TrialLabels
 from ..session import StepRecord
 from ..study import ASSISTED
@@ -48,15 +49,17 @@ class ConsoleState:
     pending: tuple[float, float] | None = None
     second: tuple[float, float] | None = None
     planned: PixelAction | None = None
+    plan_check: PlanCheck | None = None  # what the guard makes of `planned` (refused: why)
     proposal: PixelAction | None = None
     auto_run: bool = False
     moving_since: float | None = None
     shown_at: float | None = None  # when the current frame of the trial reached the console
     rows: list[str] = field(default_factory=list)  # the steps table, one markdown row per step
     pair: TrialPair | None = None
+    interrupted: str | None = None  # why work was last stopped ("client 2 lost control: ...")
 
     def clear_clicks(self) -> None:
-        self.pending, self.second, self.planned = None, None, None
+        self.pending, self.second, self.planned, self.plan_check = None, None, None, None
 
 
 class TrialOps:
@@ -128,6 +131,8 @@ class TrialOps:
                 "give the cloth's label (and the replicate) before starting a trial on the robot"
             )
         self.new_trial()
+        with self.lock:
+            self.state.pair = None  # a trial of its own: the pair's table and curves leave the pages
         self.engine.start_trial(
             s.actor,
             s.task,
@@ -224,14 +229,20 @@ class TrialOps:
             self.changed()
 
         with self.lock:
-            self.state.moving_since = time.monotonic()
+            self.state.moving_since, self.state.interrupted = time.monotonic(), None
         try:
             stop = self.engine.run_policy(policy, keep_going, on_step, ticket)
         finally:
             with self.lock:
                 self.state.auto_run, self.state.moving_since = False, None
         self.update_proposal()
-        self.report(f"auto-run ended: {stop}" if stop is not None else "auto-run ended before the stop rule")
+        if stop is not None:
+            self.report(f"auto-run ended: {stop}")
+            return
+        why = self.state.interrupted or (
+            "the e-stop" if self.estopped else "control changed hands" if not self.holds(owner) else None
+        )
+        self.report(f"auto-run ended before the stop rule: {why or 'Auto-run was switched off'}")
 
     def after_step(self, record: StepRecord | None) -> None:
         if record is not None:
