@@ -6,8 +6,11 @@ image pixel lands on the page for a top-down view. The browser tests and `bench/
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -49,3 +52,12 @@ def pixel_to_page(page, client, pixel, layout, k: int = 0):
         canvas["x"] + (screen_x + 1) / 2 * canvas["width"],
         canvas["y"] + (1 - screen_y) / 2 * canvas["height"],
     )
+
+
+def save_shot(page: Any, name: str) -> None:
+    """A screenshot for people to look at, written only when MWORD_SHOTS names a folder (a test run
+    otherwise writes nothing outside its temporary folders)."""
+    folder = os.environ.get("MWORD_SHOTS")
+    if folder:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(folder) / f"{name}.png"))

@@ -12,7 +12,7 @@ from playwright.sync_api import expect
 
 from app.console.view import is_flat
 from perception.segmentation import segment_cloth
-from tests.headless import pixel_to_page, wait_for
+from tests.headless import pixel_to_page, save_shot, wait_for
 
 from .browser import sim_console
 
@@ -266,6 +266,8 @@ def test_estop_during_a_push_flags_the_step_blocks_start_and_tells_everyone(brow
         page.get_by_text("E-STOP ENGAGED").first.wait_for(timeout=5000)
         page.get_by_text("pressed the e-stop").first.wait_for(timeout=5000)  # the (sticky) toast, every page
     assert "E-STOPPED" in console.state.rows[-1]
+    save_shot(controller, "estop-mid-drag-controller-1280x800")
+    save_shot(observer, "estop-mid-drag-observer-1280x800")
     wait_for(lambda: controller.get_by_role("button", name=START).is_disabled(), what="Start disabled")
     with pytest.raises(Exception, match="e-stop is engaged"):
         console.start_trial(type("Event", (), {"client": None, "client_id": client.client_id})())
@@ -344,6 +346,7 @@ def test_the_pinned_header_keeps_estop_in_view_when_scrolled_at_1100x700(browser
     expect(estop).to_be_in_viewport()
     expect(page.get_by_text("You have control")).to_be_in_viewport()
     expect(page.get_by_text(f"You are client {client.client_id}")).to_be_in_viewport()  # the strip
+    save_shot(page, "pinned-header-scrolled-1100x700")
     estop.click()
     wait_for(lambda: console.rig.robot.estopped(), what="the e-stop from the pinned button")
     release = page.get_by_role("button", name="Release e-stop / recover")

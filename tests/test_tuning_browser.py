@@ -13,7 +13,7 @@ import pytest
 from playwright.sync_api import expect
 
 from app.session import load_session
-from tests.headless import wait_for
+from tests.headless import save_shot, wait_for
 
 from .browser import sim_console
 from .test_console_browser import close_toasts, open_page, start_trial, take_control
@@ -100,8 +100,7 @@ def test_a_profile_saved_in_the_panel_is_what_mword_trial_then_runs(browser, con
         page.get_by_text("Trial", exact=True).first.click()  # fold the trial inputs: the panel in view
         slider(page, "Orientations").scroll_into_view_if_needed()
         page.wait_for_timeout(1500)  # the preview image decoded and drawn
-        Path(SHOTS).mkdir(parents=True, exist_ok=True)
-        page.screenshot(path=str(Path(SHOTS) / "tuning-panel-1400x900.png"))
+        save_shot(page, "tuning-panel-1400x900")
         page.get_by_text("Trial", exact=True).first.click()
 
     out = tmp_path / "trial"
