@@ -53,6 +53,22 @@ def next_line(lines: "queue.Queue[str | None]", seen: list[str], wanted: str) ->
     raise AssertionError(f"no line with {wanted!r} before the process ended:\n{''.join(seen)}")
 
 
+def drain(lines: "queue.Queue[str | None]", seen: list[str], server: subprocess.Popen) -> None:
+    """Read the server's last lines until it closes stderr; if it has not within 120 s, make it
+    print every thread's stack (faulthandler on SIGABRT) and fail with what it said."""
+    try:
+        while (line := lines.get(timeout=120)) is not None:
+            seen.append(line)
+    except queue.Empty:
+        server.send_signal(signal.SIGABRT)
+        try:
+            while (line := lines.get(timeout=10)) is not None:
+                seen.append(line)
+        except queue.Empty:
+            pass
+        raise AssertionError("serve did not exit 120 s after Ctrl-C:\n" + "".join(seen)) from None
+
+
 def test_serve_prints_its_address_first_then_builds_with_progress_on_the_terminal_and_the_page(tmp_path):
     """On an empty task cache (a first run): the address comes before the build's steps, a page
     connected meanwhile shows the build's step count in its status, and Ctrl-C mid-build ends
@@ -60,7 +76,9 @@ def test_serve_prints_its_address_first_then_builds_with_progress_on_the_termina
     port = free_port()
     env = {**os.environ, "MWORD_CACHE": str(tmp_path / "cache")}
     server = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--sessions", str(tmp_path)],
+        # -X faulthandler: a server that does not exit is made to print where each thread is
+        [sys.executable, "-X", "faulthandler", "-m", "app.cli", "serve", "--port", str(port)]
+        + ["--sessions", str(tmp_path)],
         stderr=subprocess.PIPE,
         text=True,
         cwd=ROOT,
@@ -81,8 +99,7 @@ def test_serve_prints_its_address_first_then_builds_with_progress_on_the_termina
         assert " of 15, " in shown and " s so far" in shown
         client.close()
         server.send_signal(signal.SIGINT)
-        while (line := lines.get(timeout=300)) is not None:
-            seen.append(line)
+        drain(lines, seen, server)
         server.wait(timeout=60)
     finally:
         server.kill()

@@ -274,7 +274,7 @@ def _headline(found: Sequence[Comparison], baseline: str) -> list[str]:
     does each part of it (the Gabor direction, the project's changes) help? Verdicts as below."""
     asked = [(MWORD, baseline, f"mWORD against {baseline}")]
     asked += [
-        (MWORD, ablation, f"mWORD against {ablation}: does {what} matter?")
+        (MWORD, ablation, f"mWORD against {ablation}, which takes away {what}")
         for ablation, what in ABLATIONS.items()
     ]
     lines = []
