@@ -292,7 +292,7 @@ def test_the_headline_asks_mword_against_the_baseline_and_each_ablation(tmp_path
     table = (tmp_path / "results.md").read_text(encoding="utf-8")
     headline = table.split("## Headline", 1)[1].split("\n## ", 1)[0]
     assert "**mWORD against outward-random** (easy) mword beats outward-random" in headline
-    assert "**mWORD against mword-radial: does the Gabor direction" in headline
+    assert "**mWORD against mword-radial, which takes away the Gabor direction" in headline
     assert "mword beats mword-radial" in headline and "Holm" in headline
     assert "development seeds" in table  # seeds 0–7 are named as the development set
 
