@@ -84,6 +84,9 @@ def test_serve_prints_its_address_first_then_builds_with_progress_on_the_termina
         cwd=ROOT,
         env=env,
         start_new_session=True,
+        # A shell's background job ignores SIGINT and Python keeps an inherited SIG_IGN: give the
+        # server the default disposition a terminal gives it, however pytest itself was started.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     seen: list[str] = []
     try:

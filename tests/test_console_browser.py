@@ -84,7 +84,7 @@ def start_trial(page, console):
         lambda: (
             console.engine.trial is not trial and console.engine.trial is not None and not console.engine.busy
         ),
-        timeout=60,
+        timeout=300,  # a first build of the task on a loaded machine (hard: 25-60 s and more)
         what="a new trial at step 0",
     )
     page.wait_for_timeout(500)
@@ -210,6 +210,7 @@ def test_clicking_the_visible_centre_of_the_cloth_lands_on_its_centre(browser, c
     page.mouse.up()
     page.keyboard.press("ArrowLeft")  # ... and the arrow keys rotate it
     height = client.camera.position[2]
+    page.mouse.move(x0 + x, y0 + y)  # back over the image (the drag may have ended over the panel)
     page.mouse.wheel(0, -200)  # a zoom after them: its update reaches the server after theirs
     wait_for(  # ... but the view stays straight down (pan and zoom only)
         lambda: is_flat(client.camera) and abs(client.camera.position[2] - height) > 1e-3,
