@@ -399,7 +399,7 @@ def test_a_plan_out_of_reach_turns_red_says_why_and_cannot_run(browser, console)
         page,
         console,
         client,
-        (xs[0], ys[0]),
+        (xs[-1], ys[-1]),  # the bottom-right table: toasts stack at the top left, over the image
         lambda: "on the cloth" in console.messages.get(client.client_id, ""),
         "the off-cloth click refused",
     )
