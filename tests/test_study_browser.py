@@ -13,7 +13,7 @@ from app.study import PlannedTrial, StudyPlan, load_plan, write_plan
 from tests.headless import wait_for
 
 from .browser import sim_console
-from .test_console_browser import click_pixel, open_page, take_control
+from .test_console_browser import click_until, open_page, take_control
 
 START_NEXT = "Start next study trial"
 
@@ -42,16 +42,13 @@ def test_two_participants_walk_a_two_trial_plan_across_a_restart(browser, tmp_pa
         ).to_be_visible(timeout=30_000)
         expect(page.locator("strong", has_text="You are participant A")).to_be_visible(timeout=30_000)
         result = console.engine.last.result
-        click_pixel(page, console, client, result.operation_point)
-        wait_for(lambda: console.state.pending, what="the first click")
-        page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
-        click_pixel(
-            page,
-            console,
-            client,
-            tuple(np.add(result.operation_point, np.multiply(result.stretch_direction, 60))),
+        # a toast over the image takes a click, as it would a person's: click again (click_until)
+        click_until(
+            page, console, client, result.operation_point, lambda: console.state.pending, "the first click"
         )
-        wait_for(lambda: console.state.planned, what="the plan")
+        page.wait_for_timeout(200)  # the browser forwards node clicks at most every 50 ms
+        second = tuple(np.add(result.operation_point, np.multiply(result.stretch_direction, 60)))
+        click_until(page, console, client, second, lambda: console.state.planned, "the plan")
         page.get_by_role("button", name="Execute").click()
         wait_for(
             lambda: console.engine.trial.steps == 1 and not console.engine.busy, timeout=60, what="the push"
