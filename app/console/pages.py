@@ -8,7 +8,7 @@ import html
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -270,23 +270,20 @@ class Pages:
             trial = snap.engine.trial
             actor = trial.policy if trial else None
             rule = snap.engine.config.stop  # the running trial's own, not the panel's next one
+
+            def curves(
+                values: Sequence[float | None], pair_values: Sequence[Sequence[float | None]]
+            ) -> list[plots.Curve]:
+                """This trial's values and the shown pair's arms, in the image's colours."""
+                pairs = list(zip(snap.pair_actors, pair_values, strict=True))
+                return plots.trial_curves(actor, values, pairs)
+
             rc = plots.content(
-                plots.trial_curves(
-                    actor,
-                    trial.relative if trial else (),
-                    list(zip(snap.pair_actors, snap.pair_arms, strict=True)),
-                ),
+                curves(trial.relative if trial else (), snap.pair_arms),
                 rule.max_steps,
                 rule.target_relative_coverage,
             )
-            heights = plots.content(
-                plots.trial_curves(
-                    actor,
-                    trial.heights if trial else (),
-                    list(zip(snap.pair_actors, snap.pair_heights, strict=True)),
-                ),
-                rule.max_steps,
-            )
+            heights = plots.content(curves(trial.heights if trial else (), snap.pair_heights), rule.max_steps)
             for page in pages:
                 self._keep_blind(page, snap.blind)
                 page.panel.show(self._view(page, snap))
